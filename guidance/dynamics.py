@@ -1,0 +1,174 @@
+"""The analytic 6-DOF model, eqs. (3.4)-(3.9), its disturbed form (4.5) and analytic Jacobians.
+
+This is the one place the equations of motion are written. Everything is vectorised over leading
+axes: ``x`` of shape (..., 13) and ``u`` of shape (..., 6) give ``f`` of shape (..., 13) and
+Jacobians of shape (..., 13, 13) and (..., 13, 6).
+
+State  x = [m, r_I(3), v_I(3), Θ(3), ω_B(3)];  control u = [F_B(3), τ_B(3)]  (DESIGN.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from guidance.attitude import (
+    dcm_body_from_inertial,
+    dcm_body_from_inertial_jac,
+    euler_rates_matrix,
+    euler_rates_matrix_jac,
+)
+from guidance.params import ModelParams
+
+NX, NU = 13, 6
+#: Index slices of the state vector.
+M, R, V, TH, W = 0, slice(1, 4), slice(4, 7), slice(7, 10), slice(10, 13)
+#: Index slices of the control vector.
+F, TAU = slice(0, 3), slice(3, 6)
+
+_EPS = 1e-9
+
+
+def _skew(a: np.ndarray) -> np.ndarray:
+    """[a]_x such that [a]_x b = a × b, shape (..., 3, 3)."""
+    a = np.asarray(a, dtype=float)
+    z = np.zeros_like(a[..., 0])
+    return np.stack(
+        [
+            np.stack([z, -a[..., 2], a[..., 1]], -1),
+            np.stack([a[..., 2], z, -a[..., 0]], -1),
+            np.stack([-a[..., 1], a[..., 0], z], -1),
+        ],
+        -2,
+    )
+
+
+def aerodynamic_force(x: np.ndarray, p: ModelParams, wind: np.ndarray | None = None) -> np.ndarray:
+    """Aerodynamic force in the body frame, eq. (3.7).
+
+    A_B = -½ ρ A ||v|| C_A C_{B←I} v, with v the air-relative velocity v_I - wind
+    (the thesis uses ``wind = 0``).
+
+    Parameters
+    ----------
+    x : ndarray, shape (..., 13)
+    p : ModelParams
+    wind : ndarray, shape (..., 3), optional
+        Air velocity in I, m/s.
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+    """
+    x = np.asarray(x, dtype=float)
+    v = x[..., V] if wind is None else x[..., V] - wind
+    c_bi = dcm_body_from_inertial(x[..., TH])
+    speed = np.linalg.norm(v, axis=-1, keepdims=True)
+    return -p.k_drag * speed * p.C_A * np.einsum("...ij,...j->...i", c_bi, v)
+
+
+def dynamics(x: np.ndarray, u: np.ndarray, p: ModelParams, w: np.ndarray | None = None) -> np.ndarray:
+    """ẋ = f(x, u) of eq. (3.9), or the disturbed model (4.5) when ``w`` is given.
+
+    Parameters
+    ----------
+    x : ndarray, shape (..., 13)
+        State [m, r_I, v_I, Θ, ω_B].
+    u : ndarray, shape (..., 6)
+        Control [F_B, τ_B].
+    p : ModelParams
+    w : ndarray, shape (..., 13), optional
+        Additive disturbance of eq. (4.5), added row by row to ẋ.
+
+    Returns
+    -------
+    ndarray, shape (..., 13)
+    """
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    m = x[..., M]
+    th, om = x[..., TH], x[..., W]
+    f_b, tau = u[..., F], u[..., TAU]
+    c_bi = dcm_body_from_inertial(th)
+    a_b = aerodynamic_force(x, p)
+
+    xdot = np.empty(np.broadcast_shapes(x.shape, u.shape[:-1] + (NX,)))
+    xdot[..., M] = -p.alpha * np.linalg.norm(f_b, axis=-1) - p.beta
+    xdot[..., R] = x[..., V]
+    xdot[..., V] = np.einsum("...ji,...j->...i", c_bi, f_b + a_b) / m[..., None] + p.g
+    xdot[..., TH] = np.einsum("...ij,...j->...i", euler_rates_matrix(th), om)
+    moment = tau + np.cross(p.r_T, f_b) + np.cross(p.r_cp, a_b) - np.cross(om, p.J * om)
+    xdot[..., W] = moment / p.J
+    if w is not None:
+        xdot = xdot + w
+    return xdot
+
+
+def jacobians(x: np.ndarray, u: np.ndarray, p: ModelParams) -> tuple[np.ndarray, np.ndarray]:
+    """Analytic A = ∂f/∂x and B = ∂f/∂u of eq. (3.9) (the same for (4.5): w is additive).
+
+    Parameters
+    ----------
+    x : ndarray, shape (..., 13)
+    u : ndarray, shape (..., 6)
+    p : ModelParams
+
+    Returns
+    -------
+    A : ndarray, shape (..., 13, 13)
+    B : ndarray, shape (..., 13, 6)
+    """
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    shape = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+    x = np.broadcast_to(x, shape + (NX,))
+    u = np.broadcast_to(u, shape + (NU,))
+    m = x[..., M][..., None, None]
+    v, th, om = x[..., V], x[..., TH], x[..., W]
+    f_b = u[..., F]
+
+    c_bi = dcm_body_from_inertial(th)
+    c_ib = np.swapaxes(c_bi, -1, -2)
+    dc_bi = dcm_body_from_inertial_jac(th)  # (...,3,3,3), last axis = Θ_j
+    speed = np.linalg.norm(v, axis=-1)[..., None]
+    c_v = np.einsum("...ij,...j->...i", c_bi, v)  # C_BI v
+    a_b = -p.k_drag * speed * p.C_A * c_v
+
+    # ∂A_B/∂v = -k C_A (C_BI v v^T/||v|| + ||v|| C_BI), eq. (3.7)
+    v_hat = v / np.maximum(speed, _EPS)
+    da_dv = -p.k_drag * p.C_A[:, None] * (
+        c_v[..., :, None] * v_hat[..., None, :] + speed[..., None] * c_bi
+    )
+    # ∂A_B/∂Θ_j = -k ||v|| C_A (∂C_BI/∂Θ_j) v
+    da_dth = -p.k_drag * speed[..., None] * p.C_A[:, None] * np.einsum("...ikj,...k->...ij", dc_bi, v)
+
+    A = np.zeros(shape + (NX, NX))
+    B = np.zeros(shape + (NX, NU))
+
+    # mass, eq. (3.4)
+    fn = np.linalg.norm(f_b, axis=-1)[..., None]
+    B[..., M, F] = -p.alpha * f_b / np.maximum(fn, _EPS)
+
+    # position
+    A[..., R, V] = np.eye(3)
+
+    # velocity, eq. (3.6)
+    total = f_b + a_b
+    A[..., V, M] = -np.einsum("...ji,...j->...i", c_bi, total) / m[..., 0] ** 2
+    A[..., V, V] = c_ib @ da_dv / m
+    dcib_total = np.einsum("...kij,...k->...ij", dc_bi, total)  # (∂C_BI/∂Θ_j)^T (F + A)
+    A[..., V, TH] = (dcib_total + c_ib @ da_dth) / m
+    B[..., V, F] = c_ib / m
+
+    # attitude kinematics, eq. (3.8)
+    A[..., TH, TH] = np.einsum("...ikj,...k->...ij", euler_rates_matrix_jac(th), om)
+    A[..., TH, W] = euler_rates_matrix(th)
+
+    # rotational dynamics, eq. (3.8)
+    j_inv = (1.0 / p.J)[:, None]
+    r_cp_x = _skew(p.r_cp)
+    A[..., W, V] = j_inv * (r_cp_x @ da_dv)
+    A[..., W, TH] = j_inv * (r_cp_x @ da_dth)
+    A[..., W, W] = -j_inv * (_skew(om) * p.J - _skew(p.J * om))
+    B[..., W, F] = j_inv * _skew(p.r_T)
+    B[..., W, TAU] = np.diag(1.0 / p.J)
+    return A, B

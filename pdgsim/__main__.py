@@ -1,0 +1,5 @@
+import sys
+
+from pdgsim.cli import main
+
+sys.exit(main())
