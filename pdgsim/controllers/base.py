@@ -1,0 +1,46 @@
+"""The controller protocol: what the runner asks of every controller at each control sample.
+
+Controllers (open-loop, funnel, funnel-MPC, standard MPC, recomputation) get the measured state and
+return the control to hold until the next sample, plus what the runner logs on ``/pdg/solver`` and
+``/pdg/reference``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ControlUpdate:
+    """One controller update.
+
+    Attributes
+    ----------
+    u : (6,) control to apply, already limited to what the actuators can do
+    x_ref, u_ref : (13,), (6,) the reference at this time (logged on ``/pdg/reference``)
+    status : solver or controller status ("ok", "saturated", "fallback", solver status ...)
+    solve_time_s : wall time spent in this update
+    V : funnel Lyapunov value ηᵀQ⁻¹η when a funnel is in use, else None
+    info : extra fields for ``/pdg/solver``; ``events`` : names of events to log
+    """
+
+    u: np.ndarray
+    x_ref: np.ndarray
+    u_ref: np.ndarray
+    status: str = "ok"
+    solve_time_s: float = 0.0
+    V: float | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+    events: tuple[str, ...] = ()
+
+
+@runtime_checkable
+class Controller(Protocol):
+    name: str
+
+    def update(self, t: float, x: np.ndarray) -> ControlUpdate:
+        """Control for measured state ``x`` at time ``t``."""
+        ...
