@@ -1,0 +1,56 @@
+"""Plants: the vehicles a controller flies (DESIGN.md "Plants: analytic, mujoco").
+
+:func:`make_plant` builds one by name. The MuJoCo plant is imported only when asked for, so the
+analytic side works without it.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+
+from pdgsim.disturbance import DisturbanceSchedule
+from pdgsim.errors import BadInput
+from pdgsim.plants.base import Event, Plant
+from pdgsim.scenario import Scenario
+
+#: plant name → "module:class"; every class takes (scenario, disturbance=None, rng=None).
+PLANTS: dict[str, str] = {
+    "analytic": "pdgsim.plants.analytic:AnalyticPlant",
+    "mujoco": "pdgsim.plants.mujoco_plant:MujocoPlant",
+}
+
+
+def make_plant(
+    name: str, scenario: Scenario, disturbance: DisturbanceSchedule | None = None,
+    rng: np.random.Generator | None = None,
+) -> Plant:
+    """Build plant ``name`` for ``scenario``.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`PLANTS` ("analytic", "mujoco").
+    scenario : Scenario
+    disturbance : DisturbanceSchedule, optional
+        Thesis eq. (4.5) schedule, ``None`` for none.
+    rng : numpy.random.Generator, optional
+        Generator for the plant's own randomness (wind gusts on MuJoCo).
+
+    Raises
+    ------
+    BadInput
+        Unknown plant name, or a plant whose module is not available.
+    """
+    if name not in PLANTS:
+        raise BadInput(f"--plant: unknown plant {name!r} (expected one of: {', '.join(PLANTS)})")
+    module_name, cls_name = PLANTS[name].split(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        raise BadInput(f"--plant: plant {name!r} is not available ({exc})") from None
+    return getattr(module, cls_name)(scenario, disturbance=disturbance, rng=rng)
+
+
+__all__ = ["PLANTS", "Event", "Plant", "make_plant"]

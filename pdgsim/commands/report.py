@@ -1,0 +1,86 @@
+"""``pdgsim report RUN.mcap [--json] [--plots DIR]``: metrics and thesis-style figures of a run.
+
+Reads finished logs and logs whose writer was killed (everything flushed before it died). Prints
+a summary, or with ``--json`` one JSON document (``success`` is the thesis §4.5 criterion on the
+state at the end of the flight, given as ``criterion_state``). Exit 0 when the report was made,
+2 when the file is missing or is not a pdgsim run log.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+from pdgsim.errors import BadInput
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("run_log", metavar="RUN.mcap", help="run log written by `pdgsim run`")
+    parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    parser.add_argument("--plots", metavar="DIR", help="write thesis-style PNG figures into DIR")
+
+
+def _fmt(v: object) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(a) for a in v) + "]"
+    return str(v)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pdgsim.metrics import run_metrics
+    from pdgsim.replay import read_run
+
+    log = read_run(args.run_log)
+    if "run" not in log.metadata or "scenario" not in log.run:
+        raise BadInput(f"{args.run_log}: no 'run' metadata record: not a pdgsim run log")
+    try:
+        metrics = run_metrics(log)
+    except ValueError as exc:
+        raise BadInput(f"{args.run_log}: {exc}") from None
+    if args.plots:
+        from pdgsim.figures import write_figures
+
+        try:
+            metrics["figures"] = [str(p) for p in write_figures(log, args.plots)]
+        except OSError as exc:
+            raise BadInput(f"--plots: {args.plots}: cannot write ({exc.strerror or exc})") from None
+    if args.json:
+        print(json.dumps(_finite(metrics), indent=2, default=str, allow_nan=False))
+        return 0
+    fe = metrics["final_errors"]
+    cs = metrics["criterion_state"]
+    print(f"{metrics['file']}: {metrics['controller']} on {metrics['plant']}, seed {metrics['seed']}"
+          f"{'' if metrics['complete'] else '  (INCOMPLETE log: writer did not finish)'}")
+    print(f"end: {_fmt(metrics['end'])}")
+    print(f"landing criterion at {cs['at']} (t = {cs['t']:.3f} s): "
+          f"{'SUCCESS' if metrics['success'] else 'FAILED'}")
+    print(f"  |r - r_goal| = {fe['position_error_m']:.4f} m (<= 4), |v - v_goal| = "
+          f"{_fmt(fe['velocity_error_mps'])} m/s (<= 1), |Θ| = {_fmt(fe['euler_deg'])} deg (<= 2), "
+          f"|ω| = {_fmt(fe['omega_radps'])} rad/s (<= 0.02)")
+    print(f"fuel used: {metrics['fuel_used_kg']:.2f} kg")
+    viol = {k: v for k, v in metrics["max_constraint_violation"].items() if v}
+    print("constraint violations: " + (", ".join(f"{k} {_fmt(v)}" for k, v in viol.items())
+                                       if viol else "none"))
+    if "touchdown" in metrics:
+        td = metrics["touchdown"]
+        print("touchdown: " + (", ".join(f"{k} = {_fmt(v)}" for k, v in td.items()) if td
+                               else "none"))
+    if "max_V" in metrics:
+        print(f"funnel: max V = {metrics['max_V']:.4g}")
+    for path in metrics.get("figures", []):
+        print(f"figure: {path}")
+    return 0
+
+
+def _finite(obj: object) -> object:
+    """``obj`` with non-finite floats replaced by None (strict JSON has no NaN)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj

@@ -1,0 +1,118 @@
+"""``pdgsim run SCENARIO --controller C --plant P [--plan plan.npz] [--seed S] --out run.mcap``.
+
+Flies one run and logs it to MCAP (DESIGN.md "Run file"), then prints a short summary. Without
+``--plan`` the scenario is planned first with SCvx. Exit 0 when the vehicle landed (thesis §4.5
+criterion), 1 when the run failed (diverged, missed the criterion, the planner did not converge),
+2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from pdgsim.cli import add_scenario_arguments
+from pdgsim.controllers import CONTROLLER_NAMES, CONTROLLERS
+from pdgsim.errors import BadInput, JobFailed
+from pdgsim.planfile import Plan, load_plan
+from pdgsim.plants import PLANTS
+from pdgsim.scenario import Scenario, load_scenario
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_scenario_arguments(parser)
+    parser.add_argument("--controller", required=True, metavar="C",
+                        help=f"one of: {', '.join(CONTROLLER_NAMES)}")
+    parser.add_argument("--plant", required=True, metavar="P", help=f"one of: {', '.join(PLANTS)}")
+    parser.add_argument("--plan", metavar="PLAN.npz", help="plan file from `pdgsim plan` "
+                        "(default: plan the scenario with SCvx first)")
+    parser.add_argument("--seed", type=int, help="override the scenario's master seed")
+    parser.add_argument("--run-index", type=int, default=0, metavar="I",
+                        help="run i of a campaign: randomness from default_rng([seed, i])")
+    parser.add_argument("--out", required=True, metavar="RUN.mcap", help="run log to write")
+    parser.add_argument("--realtime", action="store_true",
+                        help="pace the run to the wall clock (for live viewing)")
+
+
+def _scenario(args: argparse.Namespace) -> Scenario:
+    scenario = load_scenario(args.scenario, args.overrides)
+    if args.seed is not None:
+        if args.seed < 0:
+            raise BadInput(f"--seed: must be a non-negative integer (got {args.seed})")
+        scenario = dataclasses.replace(scenario, seed=args.seed)
+    if args.run_index < 0:
+        raise BadInput(f"--run-index: must be >= 0 (got {args.run_index})")
+    return scenario
+
+
+def _plan(args: argparse.Namespace, scenario: Scenario) -> Plan:
+    if args.plan is not None:
+        plan = load_plan(args.plan)
+        if not plan.converged:
+            raise BadInput(f"{args.plan}: converged: the plan did not converge; not flying it")
+        x0 = scenario.initial_state()
+        if not np.allclose(plan.x[0], x0, rtol=1e-9, atol=1e-6):
+            print(f"note: the scenario's initial state differs from the plan's x0 by "
+                  f"{np.abs(plan.x[0] - x0).max():.3g} (max component)", file=sys.stderr)
+        return plan
+    try:
+        from pdgsim.planning import solve_scenario
+    except ImportError as exc:
+        raise JobFailed(f"planner not available ({exc}); pass --plan") from None
+    plan, result = solve_scenario(scenario)
+    if not plan.converged:
+        why = getattr(result, "status", None) or getattr(result, "message", None) or "not converged"
+        raise JobFailed(f"SCvx did not converge ({why}) after {plan.iterations} iterations")
+    return plan
+
+
+def run(args: argparse.Namespace) -> int:
+    # Cheap checks first: names and output path, before any planning.
+    if args.controller not in CONTROLLER_NAMES and args.controller not in CONTROLLERS:
+        raise BadInput(f"--controller: unknown controller {args.controller!r} "
+                       f"(expected one of: {', '.join(CONTROLLER_NAMES)})")
+    if args.controller not in CONTROLLERS:
+        raise BadInput(f"--controller: controller {args.controller!r} is not available yet "
+                       f"(available: {', '.join(CONTROLLERS)})")
+    if args.plant not in PLANTS:
+        raise BadInput(f"--plant: unknown plant {args.plant!r} (expected one of: {', '.join(PLANTS)})")
+    out = Path(args.out)
+    if not out.parent.is_dir():
+        raise BadInput(f"--out: {out}: directory {out.parent} does not exist")
+    scenario = _scenario(args)
+    plan = _plan(args, scenario)
+
+    from pdgsim.metrics import run_metrics
+    from pdgsim.replay import read_run
+    from pdgsim.runner import run_scenario
+
+    try:
+        result = run_scenario(scenario, plan, args.controller, args.plant, out,
+                              run_index=args.run_index, realtime=args.realtime,
+                              metadata={"plan_file": args.plan or "(planned by pdgsim run)"})
+    except OSError as exc:
+        raise BadInput(f"--out: {out}: cannot write ({exc.strerror or exc})") from None
+    m = run_metrics(read_run(out))
+    fe = m["final_errors"]
+    print(f"run: {args.controller} on {args.plant}, seed {scenario.seed}, run {args.run_index}: "
+          f"ended at t = {result.t_end:.2f} s ({result.reason}), {result.samples} samples, "
+          f"{result.wall_time_s:.2f} s wall")
+    print(f"landing ({m['criterion_state']['at']}, t = {m['criterion_state']['t']:.2f} s): "
+          f"{'SUCCESS' if m['success'] else 'FAILED'}  |dr| = {fe['position_error_m']:.3f} m, "
+          f"max|dv| = {max(fe['velocity_error_mps']):.3f} m/s, "
+          f"max|Θ| = {max(fe['euler_deg']):.3f} deg, max|ω| = {max(fe['omega_radps']):.4f} rad/s; "
+          f"fuel {m['fuel_used_kg']:.1f} kg")
+    if m.get("touchdown"):
+        td = m["touchdown"]
+        print("touchdown: " + ", ".join(f"{k} = {v:.3f}" if isinstance(v, float) else f"{k} = {v}"
+                                         for k, v in td.items()))
+    print(f"log: {out}")
+    if result.reason == "divergence":
+        raise JobFailed("the run diverged (see /pdg/events)")
+    if not m["success"]:
+        raise JobFailed("the vehicle did not meet the landing criterion (thesis §4.5)")
+    return 0
