@@ -63,33 +63,49 @@ class AnalyticPlant:
         self._u = np.zeros(6)
         self._diverged = False
 
-    def _f(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        w = None if self._disturbance is None else self._disturbance(t)
-        return dynamics(x, u, self._p, w)
-
     def step(self, u: np.ndarray, duration: float) -> None:
-        """Hold ``u`` (6,) for ``duration`` s: ceil(duration / h_max) equal RK4 steps."""
+        """Hold ``u`` (6,) for ``duration`` s by RK4.
+
+        The hold is cut at the disturbance schedule's node times (w of eq. (4.5) is constant on
+        each piece, so it is integrated exactly as piecewise constant) and each piece is split
+        into ceil(length / ``sim.analytic_step_s``) equal steps.
+        """
         if duration <= 0.0 or self._diverged:
             return
         u = np.array(u, dtype=float)
         self._u = u
-        n = max(1, math.ceil(duration / self._h_max - 1e-9))
-        h = duration / n
-        x, t, t_end = self._x, self._t, self._t + duration
-        for _ in range(n):
-            k1 = self._f(t, x, u)
-            k2 = self._f(t + 0.5 * h, x + 0.5 * h * k1, u)
-            k3 = self._f(t + 0.5 * h, x + 0.5 * h * k2, u)
-            k4 = self._f(t + h, x + h * k3, u)
+        t0, t1 = self._t, self._t + duration
+        cuts = [t0, t1]
+        if self._disturbance is not None:
+            nodes = self._disturbance.t_nodes
+            eps = 1e-9 * max(1.0, abs(t1))
+            cuts = [t0, *nodes[(nodes > t0 + eps) & (nodes < t1 - eps)].tolist(), t1]
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            w = None if self._disturbance is None else self._disturbance(0.5 * (a + b))
+            if not self._integrate(u, w, a, b):
+                return
+        self._t = t1
+
+    def _integrate(self, u: np.ndarray, w: np.ndarray | None, a: float, b: float) -> bool:
+        """Classic RK4 from ``a`` to ``b`` with w held; False (and an event) on divergence."""
+        n = max(1, math.ceil((b - a) / self._h_max - 1e-9))
+        h = (b - a) / n
+        p, x = self._p, self._x
+        for i in range(n):
+            k1 = dynamics(x, u, p, w)
+            k2 = dynamics(x + 0.5 * h * k1, u, p, w)
+            k3 = dynamics(x + 0.5 * h * k2, u, p, w)
+            k4 = dynamics(x + h * k3, u, p, w)
             x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            t += h
             if not np.all(np.isfinite(x)) or x[0] <= 0.0:
                 self._diverged = True
-                self._events.append(Event(t, "divergence", {"reason": "non-finite state or mass <= 0"}))
-                break
-        else:
-            t = t_end
-        self._x, self._t = x, t
+                self._t = a + (i + 1) * h
+                self._x = x
+                self._events.append(
+                    Event(self._t, "divergence", {"reason": "non-finite state or mass <= 0"}))
+                return False
+        self._x = x
+        return True
 
     def state(self) -> np.ndarray:
         """Current 13-state (a copy)."""
