@@ -1,0 +1,164 @@
+"""MCAP run logs: plain-reader decoding, schemas, metadata, chunking, torn-file recovery, SIGKILL."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap.records import Chunk
+from mcap.stream_reader import StreamReader
+
+from guidance.attitude import dcm_body_from_inertial
+from pdgsim.errors import BadInput
+from pdgsim.log import RunLogger, quaternion_inertial_from_body
+from pdgsim.planfile import save_plan
+from pdgsim.replay import read_run
+from pdgsim.runner import run_scenario
+from pdgsim.scenario import load_scenario
+from tests.conftest import SCENARIOS
+from tests.test_runner import hand_plan
+
+DESIGN_KEYS = {"scenario", "seed", "plant", "controller", "version"}
+
+
+@pytest.fixture(scope="module")
+def disturbed_run(tmp_path_factory) -> tuple[Path, object]:
+    s = load_scenario(SCENARIOS / "thesis.toml", ["disturbance.enabled=true", "seed=3"])
+    plan = hand_plan(s)
+    out = tmp_path_factory.mktemp("log") / "run.mcap"
+    res = run_scenario(s, plan, "open-loop", "analytic", out)
+    return out, res
+
+
+def test_plain_mcap_reader_decodes_every_topic(disturbed_run) -> None:
+    path, res = disturbed_run
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        topics: dict[str, list[dict]] = {}
+        for schema, channel, message in reader.iter_messages():
+            assert channel.message_encoding == "json"
+            assert schema is not None and schema.encoding == "jsonschema"
+            json.loads(schema.data)  # a JSON document
+            msg = json.loads(message.data)
+            topics.setdefault(channel.topic, []).append(msg)
+            if channel.topic.startswith("/pdg/") and channel.topic not in ("/pdg/pose", "/pdg/scene"):
+                assert message.log_time == round(msg["t"] * 1e9)
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    for topic in ("/pdg/state", "/pdg/control", "/pdg/reference", "/pdg/solver",
+                  "/pdg/disturbance", "/pdg/events", "/pdg/pose", "/pdg/scene"):
+        assert topic in topics, topic
+    assert "/pdg/funnel" not in topics  # no funnel in this run: the topic does not apply
+    assert len(topics["/pdg/state"]) == res.samples + 1
+    assert all(len(m["x"]) == 13 for m in topics["/pdg/state"])
+    assert all(len(m["u"]) == 6 for m in topics["/pdg/control"])
+    assert all(len(m["w"]) == 13 for m in topics["/pdg/disturbance"])
+    assert topics["/pdg/events"][-1]["event"] == "end"
+    assert np.allclose(topics["/pdg/state"][-1]["x"], res.x_final, rtol=0, atol=0)
+    assert DESIGN_KEYS <= set(meta["run"])
+    assert meta["run"]["plant"] == "analytic" and meta["run"]["seed"] == "3"
+    assert "[disturbance]" in meta["run"]["scenario"]
+    assert summary is not None and summary.statistics.message_count == sum(map(len, topics.values()))
+    schemas = {summary.channels[c].topic: summary.schemas[summary.channels[c].schema_id].name
+               for c in summary.channels}
+    assert schemas["/pdg/pose"] == "foxglove.FrameTransform"
+    assert schemas["/pdg/scene"] == "foxglove.SceneUpdate"
+
+
+def test_chunks_are_zstd_and_small(disturbed_run) -> None:
+    path, _ = disturbed_run
+    with open(path, "rb") as f:
+        chunks = [r for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
+    assert len(chunks) >= 2
+    assert all(c.compression == "zstd" for c in chunks)
+    assert max(c.uncompressed_size for c in chunks) <= 256 * 1024
+
+
+def test_pose_quaternion_matches_the_dcm() -> None:
+    rng = np.random.default_rng(5)
+    for euler in rng.uniform(-1.2, 1.2, (20, 3)):
+        x, y, z, w = quaternion_inertial_from_body(euler)
+        r = np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        assert np.allclose(r, dcm_body_from_inertial(euler).T, atol=1e-12)  # C_I<-B
+
+
+def test_truncated_log_reads_up_to_the_tear(disturbed_run, tmp_path) -> None:
+    path, res = disturbed_run
+    data = path.read_bytes()
+    full = read_run(path)
+    assert full.complete and full.error is None
+    n_full = len(full.topic("/pdg/state"))
+    seen = []
+    for frac in (0.15, 0.4, 0.6, 0.85, 0.999):
+        torn = tmp_path / f"torn_{frac}.mcap"
+        torn.write_bytes(data[: int(len(data) * frac)])
+        log = read_run(torn)
+        assert not log.complete and log.error
+        assert log.run["plant"] == "analytic"
+        states = log.topic("/pdg/state")
+        assert states == full.topic("/pdg/state")[: len(states)]  # an exact prefix
+        seen.append(len(states))
+    assert seen == sorted(seen) and seen[2] < n_full and seen[-1] == n_full  # tear in summary
+    not_mcap = tmp_path / "not.mcap"
+    not_mcap.write_bytes(b"hello, this is not an mcap file")
+    with pytest.raises(BadInput, match="not an MCAP file"):
+        read_run(not_mcap)
+    with pytest.raises(BadInput, match="no such run log"):
+        read_run(tmp_path / "missing.mcap")
+
+
+def test_flush_makes_data_readable_before_close(tmp_path) -> None:
+    out = tmp_path / "live.mcap"
+    logger = RunLogger(out, {"scenario": "", "seed": "0", "plant": "p", "controller": "c",
+                             "version": "0"}, flush_interval_s=0.0)
+    for k in range(10):
+        logger.state(0.1 * k, np.full(13, float(k)))
+        logger.maybe_flush()
+    log = read_run(out)  # the writer is still open: no footer yet
+    assert not log.complete and len(log.topic("/pdg/state")) == 10
+    logger.close()
+    assert read_run(out).complete
+
+
+def test_sigkill_mid_run_keeps_the_data_up_to_the_last_flush(tmp_path) -> None:
+    s = load_scenario(SCENARIOS / "thesis.toml")
+    plan_path = tmp_path / "plan.npz"
+    save_plan(hand_plan(s), plan_path)
+    out = tmp_path / "killed.mcap"
+    cmd = [sys.executable, "-m", "pdgsim", "run", str(SCENARIOS / "thesis.toml"),
+           "--controller", "open-loop", "--plant", "analytic", "--plan", str(plan_path),
+           "--out", str(out), "--realtime"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60.0
+        while not out.exists() and time.monotonic() < deadline:
+            time.sleep(0.01)  # the log is created just before the flight starts
+        started = time.monotonic()
+        time.sleep(3.0)
+        os.kill(proc.pid, signal.SIGKILL)
+        flown = time.monotonic() - started
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGKILL
+    log = read_run(out)
+    assert not log.complete and log.run["controller"] == "open-loop"
+    t_last = log.topic("/pdg/state")[-1]["t"]
+    # realtime: sim time = wall time; a flush about once a second loses at most ~1 s
+    assert flown - 1.3 < t_last <= flown + 0.05
+    # the report recovers it too
+    from pdgsim.cli import main
+
+    assert main(["report", str(out), "--json"]) == 0
