@@ -25,9 +25,11 @@ from pdgsim.scenario import Scenario, load_scenario, to_toml
 from tests.conftest import SCENARIOS
 
 
-def hand_plan(scenario: Scenario, t_f: float = 10.0, n: int = 11, substeps: int = 10) -> Plan:
+def hand_plan(scenario: Scenario, t_f: float = 10.0, n: int = 11, substeps: int = 10,
+              lateral: bool = True) -> Plan:
     """A dynamically consistent plan made by hand: FOH controls (thrust ramp, gimbal and torque
-    swings) integrated through the analytic model with a fine RK4 of its own (h = 0.1 s)."""
+    swings unless ``lateral`` is False) integrated through the analytic model with a fine RK4 of
+    its own (h = 0.1 s)."""
     p = model_params(scenario.vehicle, scenario.environment)
     t = np.linspace(0.0, t_f, n)
     s = t / t_f
@@ -37,6 +39,8 @@ def hand_plan(scenario: Scenario, t_f: float = 10.0, n: int = 11, substeps: int 
     u[:, 1] = -3.0e3 * np.sin(2 * np.pi * s)
     u[:, 4] = 2.0e3 * np.sin(2 * np.pi * s)
     u[:, 3] = -1.0e3 * np.sin(4 * np.pi * s)
+    if not lateral:
+        u[:, [0, 1, 3, 4, 5]] = 0.0
     x = np.zeros((n, 13))
     x[0] = xi = scenario.initial_state()
 

@@ -1,0 +1,156 @@
+"""``pdgsim run`` / ``pdgsim report``: JSON metrics against the logged state, figures, exit codes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from pdgsim.cli import main
+from pdgsim.metrics import constraint_violations, landing_check
+from pdgsim.planfile import Plan, save_plan
+from pdgsim.scenario import load_scenario, to_toml
+from tests.conftest import SCENARIOS
+from tests.test_runner import hand_plan
+
+THESIS = str(SCENARIOS / "thesis.toml")
+
+
+def _last_state(path: Path) -> tuple[float, np.ndarray, dict[str, str]]:
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        last = None
+        for _, _, message in reader.iter_messages(topics=["/pdg/state"]):
+            last = json.loads(message.data)
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}["run"]
+    return last["t"], np.asarray(last["x"]), meta
+
+
+@pytest.fixture(scope="module")
+def plans(tmp_path_factory) -> dict[str, Path]:
+    """A plan that misses the goal (hand-made, attitude swinging) and one that hits it by
+    construction: a plan with upright attitude whose final state is made the target."""
+    d = tmp_path_factory.mktemp("plans")
+    s = load_scenario(THESIS)
+    plan = hand_plan(s)
+    save_plan(plan, d / "miss.npz")
+    vertical = hand_plan(s, lateral=False)
+    xf = vertical.x[-1].tolist()
+    target = [f"target.position=[{xf[1]!r}, {xf[2]!r}, {xf[3]!r}]",
+              f"target.velocity=[{xf[4]!r}, {xf[5]!r}, {xf[6]!r}]"]
+    save_plan(Plan(**{**vertical.__dict__, "scenario": to_toml(load_scenario(THESIS, target))}),
+              d / "hit.npz")
+    (d / "target.txt").write_text("\n".join(target))
+    return {"miss": d / "miss.npz", "hit": d / "hit.npz", "target": d / "target.txt"}
+
+
+def test_run_then_report_json_agrees_with_the_logged_final_state(plans, tmp_path, capsys) -> None:
+    for name in ("miss", "hit"):
+        out = tmp_path / f"{name}.mcap"
+        sets = plans["target"].read_text().split("\n") if name == "hit" else []
+        args = ["run", THESIS, "--controller", "open-loop", "--plant", "analytic",
+                "--plan", str(plans[name]), "--out", str(out)]
+        for item in sets:
+            args += ["--set", item]
+        rc = main(args)
+        capsys.readouterr()
+        assert main(["report", str(out), "--json"]) == 0
+        report = json.loads(capsys.readouterr().out)
+        t, x, meta = _last_state(out)
+        s = load_scenario(THESIS, sets)
+        check = landing_check(x, np.asarray(s.target.position), np.asarray(s.target.velocity))
+        assert report["criterion_state"]["t"] == pytest.approx(t)
+        assert report["criterion_state"]["x"] == x.tolist()
+        assert report["success"] is check.success
+        assert rc == (0 if check.success else 1)
+        assert report["fuel_used_kg"] == pytest.approx(s.initial.mass - x[0])
+        assert report["complete"] is True and report["end"]["reason"] == "plan_end"
+        assert set(report["max_constraint_violation"]) >= {"mass", "tilt", "thrust", "torque",
+                                                           "gimbal_rate", "throttle_rate"}
+    assert report["success"] is True  # the "hit" plan lands by construction
+    assert report["final_errors"]["position_error_m"] < 1e-2
+
+
+def test_landing_criterion_thresholds() -> None:
+    goal_r, goal_v = np.array([0.0, 0.0, 20.0]), np.array([0.0, 0.0, -1.0])
+    x = np.zeros(13)
+    x[0], x[1:4], x[4:7] = 30000.0, goal_r, goal_v
+    assert landing_check(x, goal_r, goal_v).success
+    for idx, bad, good in ((1, 4.01, 3.99), (5, 1.01, 0.99), (8, np.radians(2.01), np.radians(1.99)),
+                           (12, 0.0201, 0.0199)):
+        y = x.copy()
+        y[idx] += good
+        assert landing_check(y, goal_r, goal_v).success, idx
+        y[idx] = x[idx] + bad
+        assert not landing_check(y, goal_r, goal_v).success, idx
+    y = x.copy()
+    y[1:4] += [2.5, 2.5, 2.5]  # each component below 4 but the norm is 4.33
+    assert not landing_check(y, goal_r, goal_v).position_ok
+
+
+def test_constraint_violations_measure_the_excess() -> None:
+    s = load_scenario(THESIS)
+    t = np.array([0.0, 1.0])
+    x = np.zeros((2, 13))
+    x[:, 0] = [45000.0, 24000.0]  # 1000 kg below dry mass
+    x[:, 3] = 100.0
+    x[:, 6] = [-31.0, 0.0]        # 1 m/s over speed_max
+    x[:, 8] = np.radians([46.0, 0.0])  # tilt 1 deg over
+    u = np.zeros((2, 6))
+    u[:, 2] = [5.0e4, 5.0e5]       # 5e4 N below thrust_min; then a 4.5e5 N/s throttle rate
+    u[:, 3] = [1.5e4, 0.0]         # 5e3 N m over torque_max
+    v = constraint_violations(t, x, t, u, s.constraints, s.vehicle)
+    assert v["mass"] == pytest.approx(1000.0)
+    assert v["speed"] == pytest.approx(1.0)
+    assert v["tilt"] == pytest.approx(1.0)
+    assert v["thrust"] == pytest.approx(5.0e4)
+    assert v["torque"] == pytest.approx(5.0e3)
+    assert v["throttle_rate"] == pytest.approx(4.5e5 - 8.0e4)
+    assert v["approach_angle"] == 0.0 and v["gimbal"] == 0.0 and v["omega"] == 0.0
+    s2 = load_scenario(THESIS, ["constraints.speed_max=false"])
+    assert constraint_violations(t, x, t, u, s2.constraints, s2.vehicle)["speed"] is None
+
+
+def test_report_plots_and_text(plans, tmp_path, capsys) -> None:
+    out = tmp_path / "r.mcap"
+    main(["run", THESIS, "--controller", "open-loop", "--plant", "analytic",
+          "--plan", str(plans["miss"]), "--out", str(out), "--seed", "4"])
+    capsys.readouterr()
+    assert main(["report", str(out), "--plots", str(tmp_path / "figs")]) == 0
+    text = capsys.readouterr().out
+    assert "landing criterion" in text and "FAILED" in text
+    names = {p.name for p in (tmp_path / "figs").glob("*.png")}
+    assert {"position.png", "velocity.png", "euler.png", "omega.png", "side_xz.png",
+            "side_yz.png", "thrust.png", "torque.png", "mass.png"} <= names
+    assert all((tmp_path / "figs" / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
+    assert _last_state(out)[2]["seed"] == "4"
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["run", THESIS, "--controller", "open-loop", "--plant", "analytic",
+      "--plan", "/nonexistent/plan.npz", "--out", "OUT"], "no such plan file"),
+    (["run", THESIS, "--controller", "pid", "--plant", "analytic", "--out", "OUT"],
+     "unknown controller"),
+    (["run", THESIS, "--controller", "open-loop", "--plant", "gazebo", "--out", "OUT"],
+     "unknown plant"),
+    (["run", THESIS, "--controller", "open-loop", "--plant", "analytic",
+      "--out", "/nonexistent/dir/run.mcap"], "does not exist"),
+    (["run", "/nonexistent.toml", "--controller", "open-loop", "--plant", "analytic",
+      "--out", "OUT"], "cannot read"),
+    (["run", THESIS, "--controller", "open-loop", "--plant", "analytic", "--seed", "-1",
+      "--plan", "PLAN", "--out", "OUT"], "--seed"),
+    (["report", "NOTMCAP"], "not an MCAP file"),
+    (["report", "/nonexistent/run.mcap"], "no such run log"),
+])
+def test_bad_input_exits_2_with_one_line(argv, needle, plans, tmp_path, capsys) -> None:
+    not_mcap = tmp_path / "plan_as_log.mcap"
+    not_mcap.write_bytes(Path(plans["miss"]).read_bytes())
+    argv = [{"OUT": str(tmp_path / "o.mcap"), "NOTMCAP": str(not_mcap),
+             "PLAN": str(plans["miss"])}.get(a, a) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err, err
+    assert not (tmp_path / "o.mcap").exists()
