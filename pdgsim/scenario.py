@@ -25,6 +25,8 @@ import numpy as np
 import tomli_w
 
 from pdgsim.errors import BadInput
+from pdgsim.plant_settings import PLANT_RANGES, PlantSettings
+from pdgsim.wind import WIND_RANGES, WindSettings
 from guidance.params import Constraints, Environment, PlannerSettings, Vehicle
 
 Vec3 = tuple[float, float, float]
@@ -103,6 +105,8 @@ SECTIONS: dict[str, type] = {
     "constraints": Constraints,
     "disturbance": Disturbance,
     "sim": Sim,
+    "wind": WindSettings,
+    "plant": PlantSettings,
 }
 
 #: key → (lower, upper, strict-lower): range checks applied after type checks.
@@ -137,6 +141,8 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "sim.settle_time_s": (0.0, 600.0, False),
     "sim.wall_time_limit_s": (0.0, None, True),
     "sim.divergence_distance_m": (0.0, None, True),
+    **WIND_RANGES,
+    **PLANT_RANGES,
 }
 _POSITIVE_VECTORS = ("vehicle.inertia",)
 

@@ -1,0 +1,110 @@
+"""Settings of the MuJoCo truth plant: the ``[plant]`` table of a scenario file.
+
+Only the MuJoCo plant reads this table; the analytic plant ignores it. Every default keeps the
+thesis scenarios valid and makes the open-loop comparison with the analytic model fair (no
+actuator lag).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class PlantSettings:
+    """MuJoCo truth-plant settings (``[plant]`` table).
+
+    Attributes
+    ----------
+    timestep : float
+        MuJoCo RK4 step, s (1-2 ms; see ``leg_armature`` for the leg stability limit).
+    actuator_update_s : float
+        The actuator outputs (thrust vector, RCS torque) change once per interval of at most this
+        length, s: the rate limits and the lag act over it. With the default (the control sample
+        of 50 Hz) a zero-order-hold command that respects the rate limits passes unchanged.
+    force_update_s : float
+        Longest interval over which the wrapper holds the mass and inertia, the drag and the
+        disturbance wrench constant and lets MuJoCo take several steps
+        (``mj_step(..., nstep=k)``), s. The runner's control sample is split into pieces no longer
+        than this. ``0`` updates them every MuJoCo step (slowest, the reference for accuracy).
+        Within 2 m of the ground (and after touchdown) the plant always updates every step.
+    actuator_lag_s : float
+        Time constant of a first-order lag on the commanded thrust vector and RCS torque, s.
+        ``0`` (default) disables it; use it in model-mismatch studies.
+    scale_inertia_with_mass : bool
+        J(t) = J_B m(t) / m(t0) when true (``vehicle.inertia`` is the inertia at the reset mass);
+        constant ``vehicle.inertia`` as in the thesis model when false.
+    touchdown_height : float
+        Height of the centre of mass above the ground when the unloaded feet touch it, m
+        (the thesis terminal altitude, eq. 4.1, is 20 m).
+    leg_radius : float
+        Horizontal distance of each foot from the vehicle axis, m.
+    foot_radius : float
+        Radius of the spherical feet, m.
+    foot_mass : float
+        Mass of each of the four feet, kg (part of the vehicle mass; the body is lightened and
+        its CoM shifted so the total mass, CoM and inertia are those of the scenario).
+    leg_armature : float
+        Reflected inertia of each shock absorber's moving parts (MuJoCo joint armature), kg.
+        With ``foot_mass`` it is the inertia that the leg damper acts on; RK4 needs
+        ``leg_damping * timestep / (foot_mass + leg_armature)`` below about 1. It adds no mass
+        to the vehicle, so heavy-foot stability does not cost the thesis roll inertia.
+    leg_stiffness, leg_damping : float
+        Spring (N/m) and damper (N s/m) of each leg's shock absorber.
+    leg_stroke : float
+        Shock-absorber stroke until the hard stop, m.
+    ground_friction : float
+        Sliding friction coefficient between feet / airframe and the ground.
+    cut_engine_at_touchdown : bool
+        Shut the engine down at first ground contact.
+    settle_time_s : float
+        Minimum time after touchdown before the vehicle may be declared settled, s.
+    settle_speed : float
+        The vehicle is settled when |v| and |ω| (rad/s) are both below this value.
+    upright_tilt_max_deg : float
+        A settled vehicle is upright if its tilt is at most this angle, deg.
+    divergence_speed : float
+        A speed (m/s) or angular rate (rad/s) above this is reported as a divergence.
+    """
+
+    timestep: float = 0.001
+    actuator_update_s: float = 0.02
+    force_update_s: float = 0.02
+    actuator_lag_s: float = 0.0
+    scale_inertia_with_mass: bool = True
+    touchdown_height: float = 20.0
+    leg_radius: float = 9.0
+    foot_radius: float = 0.5
+    foot_mass: float = 20.0
+    leg_armature: float = 230.0
+    leg_stiffness: float = 1.0e6
+    leg_damping: float = 1.5e5
+    leg_stroke: float = 1.0
+    ground_friction: float = 0.8
+    cut_engine_at_touchdown: bool = True
+    settle_time_s: float = 1.0
+    settle_speed: float = 0.05
+    upright_tilt_max_deg: float = 10.0
+    divergence_speed: float = 1000.0
+
+
+#: ``_RANGES`` entries of pdgsim.scenario for the ``[plant]`` table: key -> (lo, hi, strict-lo).
+PLANT_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
+    "plant.timestep": (0.0, 0.01, True),
+    "plant.actuator_update_s": (0.0, 1.0, False),
+    "plant.force_update_s": (0.0, 1.0, False),
+    "plant.actuator_lag_s": (0.0, None, False),
+    "plant.touchdown_height": (0.0, None, True),
+    "plant.leg_radius": (0.0, None, True),
+    "plant.foot_radius": (0.0, None, True),
+    "plant.foot_mass": (0.0, None, True),
+    "plant.leg_armature": (0.0, None, False),
+    "plant.leg_stiffness": (0.0, None, True),
+    "plant.leg_damping": (0.0, None, False),
+    "plant.leg_stroke": (0.0, None, True),
+    "plant.ground_friction": (0.0, None, False),
+    "plant.settle_time_s": (0.0, None, False),
+    "plant.settle_speed": (0.0, None, True),
+    "plant.upright_tilt_max_deg": (0.0, 90.0, True),
+    "plant.divergence_speed": (0.0, None, True),
+}
