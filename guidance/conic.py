@@ -1,0 +1,162 @@
+"""Sparse conic-program assembly and its solution by Clarabel, without a modelling layer.
+
+A :class:`ConicProgram` collects variables (integer index arrays), a diagonal quadratic and a
+linear cost, and blocks of affine rows e = Σ_t coef[:, t] z[idx[:, t]] + const constrained to a
+cone: e = 0, e ≥ 0, or groups of ``dim`` consecutive rows in a second-order cone
+e[0] ≥ ||e[1:]||. :func:`solve` turns them into Clarabel's standard form
+
+    min ½ zᵀ P z + qᵀ z   s.t.   A z + σ = b,  σ ∈ K      (A = -coef, b = const)
+
+and calls ``clarabel.DefaultSolver`` directly. Rebuilding the data costs a few milliseconds, far
+less than re-canonicalising a modelling-layer problem at every SCvx iteration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+ZERO, NONNEG, SOC = "zero", "nonneg", "soc"
+
+
+@dataclass
+class _Block:
+    cone: str
+    idx: np.ndarray  # (m, t) int, -1 = no term
+    coef: np.ndarray  # (m, t)
+    const: np.ndarray  # (m,)
+    dim: int  # SOC dimension (rows per cone); m for zero/nonneg
+
+
+@dataclass
+class ConicProgram:
+    """A second-order-cone program under construction (see module docstring)."""
+
+    n: int = 0
+    blocks: list[_Block] = field(default_factory=list)
+    p_diag: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    q_terms: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+
+    def variable(self, *shape: int) -> np.ndarray:
+        """Allocate ``prod(shape)`` scalar variables; returns their indices, shape ``shape``."""
+        size = int(np.prod(shape)) if shape else 1
+        idx = np.arange(self.n, self.n + size).reshape(shape) if shape else np.int64(self.n)
+        self.n += size
+        return idx
+
+    def add(self, cone: str, idx, coef, const, dim: int | None = None) -> None:
+        """Constrain affine rows to a cone.
+
+        Parameters
+        ----------
+        cone : {"zero", "nonneg", "soc"}
+        idx : int array, shape (m, t)
+            Variable index of each term; -1 marks an unused term slot.
+        coef : array, shape (m, t)
+            Coefficient of each term.
+        const : array, shape (m,)
+            Constant of each row.
+        dim : int, optional
+            For ``"soc"``: rows per cone; m must be a multiple of it, and each group of ``dim``
+            consecutive rows (e0, e1, ...) is constrained by e0 ≥ ||(e1, ...)||.
+        """
+        idx = np.atleast_2d(np.asarray(idx, dtype=np.int64))
+        coef = np.broadcast_to(np.asarray(coef, dtype=float), idx.shape)
+        const = np.broadcast_to(np.asarray(const, dtype=float), idx.shape[:1])
+        m = idx.shape[0]
+        if m == 0:
+            return
+        # Row equilibration: a positive factor per row (per cone for SOC) leaves the cone
+        # unchanged and brings every row to unit size, whatever units the caller wrote it in.
+        size = np.max(np.abs(coef) * (idx >= 0), axis=1)
+        if cone == SOC:
+            if dim is None or m % dim:
+                raise ValueError("SOC rows must come in groups of dim")
+            size = np.repeat(np.max(size.reshape(-1, dim), axis=1), dim)
+        else:
+            dim = m
+        scale = 1.0 / np.where(size > 0.0, size, 1.0)
+        self.blocks.append(_Block(cone, idx, coef * scale[:, None], const * scale, dim))
+
+    def add_quadratic(self, idx, weight) -> None:
+        """Add Σ weight_i z_{idx_i}² to the cost (P diagonal += 2 weight)."""
+        idx = np.ravel(np.asarray(idx, dtype=np.int64))
+        self.p_diag.append((idx, np.broadcast_to(np.asarray(weight, float), idx.shape)))
+
+    def add_linear(self, idx, coef) -> None:
+        """Add Σ coef_i z_{idx_i} to the cost."""
+        idx = np.ravel(np.asarray(idx, dtype=np.int64))
+        self.q_terms.append((idx, np.broadcast_to(np.asarray(coef, float), idx.shape)))
+
+    def standard_form(self):
+        """Clarabel data ``(P, q, A, b, cones)``; P upper triangular CSC, A CSC."""
+        n = self.n
+        pd = np.zeros(n)
+        for idx, w in self.p_diag:
+            np.add.at(pd, idx, 2.0 * w)
+        P = sp.diags(pd, format="csc")
+        q = np.zeros(n)
+        for idx, c in self.q_terms:
+            np.add.at(q, idx, c)
+        rows, cols, vals, b, cones = [], [], [], [], []
+        row0 = 0
+        for blk in self.blocks:
+            m, t = blk.idx.shape
+            r = np.broadcast_to(np.arange(row0, row0 + m)[:, None], (m, t))
+            keep = blk.idx >= 0
+            rows.append(r[keep])
+            cols.append(blk.idx[keep])
+            vals.append(-blk.coef[keep])
+            b.append(blk.const)
+            if blk.cone == ZERO:
+                cones.append(clarabel.ZeroConeT(m))
+            elif blk.cone == NONNEG:
+                cones.append(clarabel.NonnegativeConeT(m))
+            else:
+                cones.extend(clarabel.SecondOrderConeT(blk.dim) for _ in range(m // blk.dim))
+            row0 += m
+        A = sp.csc_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(row0, n)
+        )
+        return P, q, A, np.concatenate(b), cones
+
+
+@dataclass(frozen=True)
+class ConicSolution:
+    """Outcome of :func:`solve`: Clarabel status name, primal solution, solver statistics."""
+
+    status: str
+    z: np.ndarray
+    iterations: int
+    solve_time_s: float
+
+    @property
+    def ok(self) -> bool:
+        return self.status in ("Solved", "AlmostSolved")
+
+
+def default_settings(verbose: bool = False) -> clarabel.DefaultSettings:
+    """Clarabel settings used for the SCvx subproblems (defaults, quiet, single thread)."""
+    settings = clarabel.DefaultSettings()
+    settings.verbose = verbose
+    settings.max_iter = 100
+    return settings
+
+
+def solve(program: ConicProgram, settings: clarabel.DefaultSettings | None = None) -> ConicSolution:
+    """Solve ``program`` with Clarabel.
+
+    Returns
+    -------
+    ConicSolution
+        ``status`` is the Clarabel ``SolverStatus`` name (``"Solved"``, ``"PrimalInfeasible"``,
+        ``"InsufficientProgress"``, ...).
+    """
+    P, q, A, b, cones = program.standard_form()
+    solver = clarabel.DefaultSolver(P, q, A, b, cones, settings or default_settings())
+    sol = solver.solve()
+    status = str(sol.status).split(".")[-1]
+    return ConicSolution(status, np.asarray(sol.x), int(sol.iterations), float(sol.solve_time))

@@ -1,0 +1,416 @@
+"""The 6-DOF powered-descent landing problem as an SCvx problem (thesis §3.3, §3.4, §4.1).
+
+Free final time, maximise the final mass, subject to the model (3.9) and the constraints
+(3.10)-(3.18), with the boundary conditions of eq. (4.1) (final mass free). This module only
+*defines* the problem — the scaling (3.33), the straight-line first guess, and the convexified
+constraints and cost at one reference — the iterations are :func:`guidance.scvx.scvx`.
+
+Constraint handling (at the nodes, in scaled variables):
+
+* (3.10) m ≥ m_dry, (3.13) ||ω||∞ ≤ ω_max, (3.18) ||τ||∞ ≤ τ_max: linear (τ = 0 if τ_max = 0);
+* (3.11) approach cone ||r_xy|| ≤ tan γ_max r_z, (3.13) ||v|| ≤ v_max, (3.14) ||F|| ≤ F_max,
+  (3.16) gimbal cone ||F_xy|| ≤ tan δ_max F_z: second-order cones (exact);
+* (3.15) F_min ≤ F̄ᵀF / ||F̄||: the linearised (and conservative) thrust lower bound;
+* (3.12) tilt cos θ_max ≤ z_Iᵀ z_B = cos φ cos θ: linearised about the reference (3.35);
+* (3.17) rates with Ḟ ≈ (F_{k+1} - F_k) / Δt_k and Δt_k = s Δτ: the throttle rate
+  |ΔF_z| ≤ Ḟ_z,max Δτ s is linear in s and exact; the gimbal rate ||ΔF_xy|| ≤ δ̇_max Δτ s F_z
+  has the bilinear s F_z, linearised as s̄ F_z + F̄_z s - s̄ F̄_z about the reference, and imposed
+  with F_z at both ends of the interval.
+
+State path constraints are imposed on the interior nodes: the end nodes are fixed by the
+boundary conditions (the mass bound and input constraints are imposed at every node).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidance.conic import NONNEG, SOC, ZERO, ConicProgram
+from guidance.dynamics import NU, NX, dynamics, jacobians
+from guidance.params import Constraints, Environment, ModelParams, Vehicle, model_params
+from guidance.scvx import Scaling, Trajectory, Variables
+
+_M, _RX, _RY, _RZ, _VX, _VZ, _PHI, _THETA, _W0 = 0, 1, 2, 3, 4, 6, 7, 8, 10
+_FX, _FY, _FZ, _TAU0 = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class LandingProblem:
+    """A powered-descent landing problem ready for :func:`guidance.scvx.scvx`.
+
+    Build it with :func:`landing_problem`.
+
+    Attributes
+    ----------
+    params : ModelParams
+    vehicle : Vehicle
+    constraints : Constraints
+    x0 : ndarray (13,)
+        Initial state.
+    xf : ndarray (13,)
+        Terminal state; element 0 (mass) is ignored (free, maximised).
+    nodes : int
+    scaling : Scaling
+        Eq. (3.33).
+    tf_guess : float
+        Final time of the straight-line guess, s.
+    """
+
+    params: ModelParams
+    vehicle: Vehicle
+    constraints: Constraints
+    x0: np.ndarray
+    xf: np.ndarray
+    nodes: int
+    scaling: Scaling
+    tf_guess: float
+    cost_weight: float = 1.0
+
+    # ------------------------------------------------------------------ model
+    def dynamics(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Eq. (3.9)."""
+        return dynamics(x, u, self.params)
+
+    def jacobians(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Analytic Jacobians of eq. (3.9)."""
+        return jacobians(x, u, self.params)
+
+    def cost(self, traj: Trajectory) -> float:
+        """Problem cost: minus the final mass, scaled (-m̂_N), as written by :meth:`convexify`."""
+        return -self.cost_weight * float(self.scaling.x_hat(traj.x[-1])[_M])
+
+    # ------------------------------------------------------------------ guess
+    def initial_guess(self) -> Trajectory:
+        """Straight-line initialisation (thesis §3.4.3).
+
+        States are interpolated linearly between x0 and xf, nodes equally spaced; the final mass
+        is the initial mass less the propellant of a hover for ``tf_guess``; thrust is vertical
+        in the body frame with the magnitude a constant acceleration from v0 to vf needs, clipped
+        to [F_min, F_max]; τ = 0.
+        """
+        n, c, p = self.nodes, self.constraints, self.params
+        lam = np.linspace(0.0, 1.0, n)[:, None]
+        xf = self.xf.copy()
+        m0 = self.x0[_M]
+        g = float(np.linalg.norm(p.g))
+        xf[_M] = max(self.vehicle.dry_mass, m0 - (p.alpha * m0 * g + p.beta) * self.tf_guess)
+        x = (1.0 - lam) * self.x0 + lam * xf
+        acc = (self.xf[4:7] - self.x0[4:7]) / self.tf_guess - p.g
+        thrust = np.clip(x[:, _M] * np.linalg.norm(acc), c.thrust_min, c.thrust_max)
+        u = np.zeros((n, NU))
+        u[:, _FZ] = thrust
+        return Trajectory(x=x, u=u, s=self.tf_guess)
+
+    # ------------------------------------------------------------------ convexification
+    def convexify(self, program: ConicProgram, var: Variables, ref: Trajectory) -> None:
+        """Boundary conditions, constraints (3.10)-(3.18) about ``ref`` and the cost."""
+        sc, c, n = self.scaling, self.constraints, self.nodes
+        Px, px, Pu = sc.Px, sc.px, sc.Pu
+        inner = np.arange(1, n - 1)
+        every = np.arange(n)
+        dtau = 1.0 / (n - 1)
+
+        def x_rows(ks, j, gain=1.0):
+            """Term columns (idx, coef) and constant of gain * x_j at nodes ks."""
+            ks = np.asarray(ks)
+            g = np.broadcast_to(np.asarray(gain, float), ks.shape)
+            return var.x[ks, j], g * Px[j], g * px[j]
+
+        def u_rows(ks, j, gain=1.0):
+            ks = np.asarray(ks)
+            g = np.broadcast_to(np.asarray(gain, float), ks.shape)
+            return var.u[ks, j], g * Pu[j], g * sc.pu[j]
+
+        def soc(parts):
+            """Interleave per-node cone components [(idx, coef, const), ...] into SOC rows."""
+            idx = np.stack([p[0] for p in parts], 1).reshape(-1, 1)
+            coef = np.stack([p[1] for p in parts], 1).reshape(-1, 1)
+            const = np.stack([p[2] for p in parts], 1).reshape(-1)
+            program.add(SOC, idx, coef, const, dim=len(parts))
+
+        # boundary conditions (4.1): x(0) = x0; x(1) = xf except the (free) mass
+        x0h, xfh = sc.x_hat(self.x0), sc.x_hat(np.nan_to_num(self.xf))
+        program.add(ZERO, var.x[0][:, None], 1.0, -x0h)
+        program.add(ZERO, var.x[-1, 1:][:, None], 1.0, -xfh[1:])
+
+        # (3.10) m >= m_dry
+        i, a, b = x_rows(every[1:], _M)
+        program.add(NONNEG, i[:, None], a[:, None], b - self.vehicle.dry_mass)
+
+        # (3.11) approach cone, as ||r_xy|| <= tan(gamma_max) r_z
+        if c.approach_angle_max_deg is not None:
+            if c.approach_angle_max_deg >= 90.0 - 1e-9:
+                i, a, b = x_rows(inner, _RZ)
+                program.add(NONNEG, i[:, None], a[:, None], b)
+            else:
+                tg = math.tan(math.radians(c.approach_angle_max_deg))
+                soc([x_rows(inner, _RZ, tg), x_rows(inner, _RX), x_rows(inner, _RY)])
+
+        # (3.12) tilt, linearised (3.35): cos φ cos θ >= cos θ_max
+        if c.tilt_max_deg is not None:
+            phi, th = ref.x[inner, _PHI], ref.x[inner, _THETA]
+            val = np.cos(phi) * np.cos(th)
+            gphi, gth = -np.sin(phi) * np.cos(th), -np.cos(phi) * np.sin(th)
+            i1, a1, b1 = x_rows(inner, _PHI, gphi)
+            i2, a2, b2 = x_rows(inner, _THETA, gth)
+            const = val - gphi * phi - gth * th - math.cos(math.radians(c.tilt_max_deg)) + b1 + b2
+            program.add(NONNEG, np.stack([i1, i2], 1), np.stack([a1, a2], 1), const)
+
+        # (3.13) speed and angular rate
+        if c.speed_max is not None:
+            vmax = np.full(inner.size, c.speed_max)
+            soc([(np.full(inner.size, -1), np.zeros(inner.size), vmax)]
+                + [x_rows(inner, _VX + j) for j in range(3)])
+        if c.omega_max_deg is not None:
+            wmax = math.radians(c.omega_max_deg)
+            for j in range(3):
+                for sign in (1.0, -1.0):
+                    i, a, b = x_rows(inner, _W0 + j, -sign)
+                    program.add(NONNEG, i[:, None], a[:, None], b + wmax)
+
+        # (3.14) upper thrust bound and (3.15) linearised lower bound
+        f_ref = ref.u[:, :3]
+        fmax = np.full(n, c.thrust_max)
+        soc([(np.full(n, -1), np.zeros(n), fmax)] + [u_rows(every, j) for j in range(3)])
+        fn = np.linalg.norm(f_ref, axis=1)
+        dirs = np.where(fn[:, None] > 1e-9, f_ref / np.maximum(fn, 1e-9)[:, None], [0.0, 0.0, 1.0])
+        parts = [u_rows(every, j, dirs[:, j]) for j in range(3)]
+        program.add(
+            NONNEG,
+            np.stack([p[0] for p in parts], 1),
+            np.stack([p[1] for p in parts], 1),
+            sum(p[2] for p in parts) - c.thrust_min,
+        )
+
+        # (3.16) gimbal cone, as ||F_xy|| <= tan(delta_max) F_z
+        if c.gimbal_max_deg is not None:
+            td = math.tan(math.radians(c.gimbal_max_deg))
+            soc([u_rows(every, _FZ, td), u_rows(every, _FX), u_rows(every, _FY)])
+
+        # (3.17) throttle and gimbal rates over each interval, Δt_k = s Δτ
+        k0, k1 = every[:-1], every[1:]
+        s_col = np.full(n - 1, var.s)
+        if c.throttle_rate_max is not None:
+            rate = c.throttle_rate_max * dtau * sc.ps
+            for sign in (1.0, -1.0):
+                ia, aa, ba = u_rows(k1, _FZ, -sign)
+                ib, ab, bb = u_rows(k0, _FZ, sign)
+                program.add(
+                    NONNEG,
+                    np.stack([s_col, ia, ib], 1),
+                    np.stack([np.full(n - 1, rate), aa, ab], 1),
+                    ba + bb,
+                )
+        if c.gimbal_rate_max_deg is not None:
+            gr = math.radians(c.gimbal_rate_max_deg) * dtau
+            for kk in (k0, k1):
+                fz_bar = ref.u[kk, _FZ]
+                # δ̇ Δτ (s̄ F_z + F̄_z s - s̄ F̄_z)
+                iz, az, bz = u_rows(kk, _FZ, gr * ref.s)
+                head_idx = np.stack([iz, s_col], 1)
+                head_coef = np.stack([az, gr * fz_bar * sc.ps], 1)
+                head_const = bz - gr * ref.s * fz_bar
+                rows_idx, rows_coef, rows_const = [head_idx], [head_coef], [head_const]
+                for j in (_FX, _FY):
+                    ia, aa, ba = u_rows(k1, j)
+                    ib, ab, bb = u_rows(k0, j, -1.0)
+                    rows_idx.append(np.stack([ia, ib], 1))
+                    rows_coef.append(np.stack([aa, ab], 1))
+                    rows_const.append(ba + bb)
+                program.add(
+                    SOC,
+                    np.stack(rows_idx, 1).reshape(-1, 2),
+                    np.stack(rows_coef, 1).reshape(-1, 2),
+                    np.stack(rows_const, 1).reshape(-1),
+                    dim=3,
+                )
+
+        # (3.18) RCS torque box (τ = 0 without RCS)
+        for j in range(3):
+            i, a, b = u_rows(every, _TAU0 + j)
+            if c.torque_max <= 0.0:
+                program.add(ZERO, i[:, None], a[:, None], b)
+            else:
+                for sign in (1.0, -1.0):
+                    program.add(NONNEG, i[:, None], -sign * a[:, None], c.torque_max - sign * b)
+
+        # dilation factor stays positive
+        program.add(NONNEG, [[var.s]], 1.0, -0.05)
+
+        # cost: maximise the final mass (scaled)
+        program.add_linear([var.x[-1, _M]], -self.cost_weight)
+
+
+def straight_line_time(x0: np.ndarray, xf: np.ndarray) -> float:
+    """Flight time of a constant-acceleration straight line from (r0, v0) to (rf, vf), s.
+
+    With constant acceleration, rf - r0 = (v0 + vf) T / 2; T is the least-squares solution,
+    bounded below by 1 s.
+    """
+    dr = xf[1:4] - x0[1:4]
+    vbar = 0.5 * (x0[4:7] + xf[4:7])
+    denom = float(vbar @ vbar)
+    t = float(dr @ vbar) / denom if denom > 1e-9 else 0.0
+    if not np.isfinite(t) or t < 1.0:
+        t = max(1.0, float(np.linalg.norm(dr)) / 10.0)
+    return t
+
+
+def coast_burn_time(x0: np.ndarray, xf: np.ndarray, accel: float, g: float) -> float:
+    """Flight time of a vertical coast-then-burn descent, the first guess of t_f, s.
+
+    Free fall from height h = r0_z - rf_z at vertical speed v0_z, then a constant net deceleration
+    ``accel`` down to vf_z (a 1-D caricature of the fuel-optimal descent). Falls back to
+    :func:`straight_line_time` when the vertical problem is not a descent or cannot be stopped.
+    """
+    h = float(x0[_RZ] - xf[_RZ])
+    v0, vf = -float(x0[_VZ]), -float(xf[_VZ])  # descent speeds, positive down
+    if h <= 0.0 or accel <= 0.0 or vf < 0.0:
+        return straight_line_time(x0, xf)
+    h_burn = (v0 * abs(v0) + 2.0 * g * h - vf**2) / (2.0 * (accel + g))
+    if h_burn <= 0.0:
+        return straight_line_time(x0, xf)
+    h_burn = min(h_burn, h)
+    v_burn = math.sqrt(vf**2 + 2.0 * accel * h_burn)
+    t_coast = max(0.0, (v_burn - v0) / g)
+    return max(1.0, t_coast + (v_burn - vf) / accel)
+
+
+def landing_problem(
+    vehicle: Vehicle,
+    environment: Environment,
+    constraints: Constraints,
+    x0: np.ndarray,
+    xf: np.ndarray,
+    nodes: int,
+) -> LandingProblem:
+    """Build the landing problem and its scaling (3.33).
+
+    Scaling: mass m = m_dry + (m_wet - m_dry) m̂; position and velocity by the largest boundary
+    magnitude (at least 1); Euler angles by θ_max (1 rad if disabled); ω by ω_max (1 rad/s if
+    disabled); thrust by F_max; torque by τ_max (1 N m without RCS); s by the guessed flight time
+    (:func:`coast_burn_time` at mid-range thrust). Every scaled variable is then O(1).
+
+    Parameters
+    ----------
+    vehicle, environment, constraints
+        Parameter tables.
+    x0 : (13,) initial state
+    xf : (13,) terminal state (mass ignored)
+    nodes : int
+        N.
+    """
+    x0 = np.asarray(x0, dtype=float)
+    xf = np.asarray(xf, dtype=float)
+    c = constraints
+    r_scale = max(np.max(np.abs(x0[1:4])), np.max(np.abs(xf[1:4])), 1.0)
+    v_scale = max(np.linalg.norm(x0[4:7]), np.linalg.norm(xf[4:7]), 1.0)
+    th_scale = math.radians(c.tilt_max_deg) if c.tilt_max_deg is not None else 1.0
+    w_scale = math.radians(c.omega_max_deg) if c.omega_max_deg is not None else 1.0
+    Px = np.concatenate(
+        [[vehicle.wet_mass - vehicle.dry_mass], np.full(3, r_scale), np.full(3, v_scale),
+         np.full(3, th_scale), np.full(3, w_scale)]
+    )
+    px = np.zeros(NX)
+    px[_M] = vehicle.dry_mass
+    Pu = np.concatenate([np.full(3, c.thrust_max), np.full(3, c.torque_max if c.torque_max > 0 else 1.0)])
+    g = float(np.linalg.norm(environment.gravity))
+    accel = 0.5 * (c.thrust_min + c.thrust_max) / x0[_M] - g
+    tf = coast_burn_time(x0, xf, accel, g)
+    scaling = Scaling(Px=Px, px=px, Pu=Pu, pu=np.zeros(NU), ps=tf)
+    return LandingProblem(
+        params=model_params(vehicle, environment),
+        vehicle=vehicle,
+        constraints=constraints,
+        x0=x0,
+        xf=xf,
+        nodes=int(nodes),
+        scaling=scaling,
+        tf_guess=tf,
+    )
+
+
+def constraint_violations(problem: LandingProblem, traj: Trajectory) -> dict[str, float]:
+    """Largest violation of each constraint (3.10)-(3.18) at the nodes, in its natural unit.
+
+    Uses the exact (nonconvex) forms: (3.12) tilt and (3.14) thrust lower bound without
+    linearisation, (3.17) with Δt_k = t_{k+1} - t_k and the smaller F_z of the interval.
+    A value ≤ 0 means satisfied. Units: kg, rad, m/s, rad/s, N, N/s, rad/s, N m.
+
+    Parameters
+    ----------
+    problem : LandingProblem
+    traj : Trajectory
+
+    Returns
+    -------
+    dict
+        constraint name → max violation (``-inf`` when the constraint is disabled).
+    """
+    c = problem.constraints
+    x, u = traj.x, traj.u
+    f = u[:, :3]
+    fn = np.linalg.norm(f, axis=1)
+    dt = np.diff(traj.t)
+    out: dict[str, float] = {"mass (3.10)": float(np.max(problem.vehicle.dry_mass - x[:, _M]))}
+    ninf = -np.inf
+    r = x[:, 1:4]
+    if c.approach_angle_max_deg is not None:
+        ang = np.arctan2(np.linalg.norm(r[:, :2], axis=1), r[:, 2])
+        keep = np.linalg.norm(r, axis=1) > 1e-6
+        out["approach (3.11)"] = float(np.max(ang[keep] - math.radians(c.approach_angle_max_deg), initial=ninf))
+    else:
+        out["approach (3.11)"] = ninf
+    tilt = np.arccos(np.clip(np.cos(x[:, _PHI]) * np.cos(x[:, _THETA]), -1.0, 1.0))
+    out["tilt (3.12)"] = float(np.max(tilt - math.radians(c.tilt_max_deg))) if c.tilt_max_deg is not None else ninf
+    out["speed (3.13)"] = (
+        float(np.max(np.linalg.norm(x[:, 4:7], axis=1) - c.speed_max)) if c.speed_max is not None else ninf
+    )
+    out["omega (3.13)"] = (
+        float(np.max(np.abs(x[:, 10:13]) - math.radians(c.omega_max_deg))) if c.omega_max_deg is not None else ninf
+    )
+    out["thrust min (3.14)"] = float(np.max(c.thrust_min - fn))
+    out["thrust max (3.14)"] = float(np.max(fn - c.thrust_max))
+    if c.gimbal_max_deg is not None:
+        gimbal = np.arctan2(np.linalg.norm(f[:, :2], axis=1), f[:, 2])
+        out["gimbal (3.16)"] = float(np.max(gimbal - math.radians(c.gimbal_max_deg)))
+    else:
+        out["gimbal (3.16)"] = ninf
+    df = np.diff(f, axis=0)
+    out["throttle rate (3.17)"] = (
+        float(np.max(np.abs(df[:, 2]) / dt - c.throttle_rate_max)) if c.throttle_rate_max is not None else ninf
+    )
+    if c.gimbal_rate_max_deg is not None:
+        fz = np.minimum(f[:-1, 2], f[1:, 2])
+        rate = np.linalg.norm(df[:, :2], axis=1) / dt
+        out["gimbal rate (3.17)"] = float(np.max(rate - math.radians(c.gimbal_rate_max_deg) * fz))
+    else:
+        out["gimbal rate (3.17)"] = ninf
+    out["torque (3.18)"] = float(np.max(np.abs(u[:, 3:]) - c.torque_max))
+    return out
+
+
+def constraint_tolerances(problem: LandingProblem) -> dict[str, float]:
+    """Acceptable numerical violation of each entry of :func:`constraint_violations`.
+
+    About 1e-6 of each constraint's scale (solver accuracy); the two linearised constraints
+    (tilt, gimbal rate) get 1e-4 of theirs (second-order linearisation error at convergence).
+    """
+    c = problem.constraints
+    fmax = c.thrust_max
+    return {
+        "mass (3.10)": 1e-3,
+        "approach (3.11)": 1e-6,
+        "tilt (3.12)": 1e-4,
+        "speed (3.13)": 1e-5,
+        "omega (3.13)": 1e-6,
+        "thrust min (3.14)": 1e-6 * fmax,
+        "thrust max (3.14)": 1e-6 * fmax,
+        "gimbal (3.16)": 1e-6,
+        "throttle rate (3.17)": 1e-6 * (c.throttle_rate_max or 1.0),
+        "gimbal rate (3.17)": 1e-4 * fmax,
+        "torque (3.18)": 1e-6 * max(c.torque_max, 1.0),
+    }

@@ -1,0 +1,382 @@
+"""Successive convexification (SCvx), thesis §3.4: the generic method, apart from any problem.
+
+A free-final-time optimal control problem is handed over as an object satisfying
+:class:`SCvxProblem`: its dynamics and Jacobians, the affine scaling of eq. (3.33), a first guess,
+and a hook that writes its convexified constraints and cost into a :class:`~guidance.conic.ConicProgram`
+in scaled variables. Everything that is SCvx itself lives here:
+
+* propagation step: FOH discretisation about the reference (eqs. 3.21-3.29,
+  :mod:`guidance.discretize`);
+* parameter update step: virtual control ν (3.30) with its ℓ1 penalty (3.31), the quadratic
+  trust-region penalty (3.32), all in the scaled variables of (3.33) — the dynamics residual and
+  the virtual control are in scaled units too;
+* solve step: one SOCP per iteration, assembled as sparse conic data and solved by Clarabel;
+* stopping rule (3.36), together with a small virtual-control norm.
+
+Weight adaptation (beyond the thesis, for robustness): when an iteration ends with virtual
+control that is not small, w_ν is multiplied by ``vc_weight_growth`` (up to ``vc_weight_max``),
+so that a subproblem cannot buy its way out of the dynamics forever; and when Clarabel fails on a
+subproblem with a numerical status (not infeasibility), the iteration is retried once with a
+stiffer trust region (w_tr × ``tr_weight_retry``), which keeps the step inside the region where
+the linearisation is accurate.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from guidance.conic import NONNEG, ZERO, ConicProgram, ConicSolution, solve
+from guidance.discretize import Discretization, foh_discretize
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """Affine scaling of eq. (3.33): x = P_x x̂ + p_x, u = P_u û + p_u, s = p_s ŝ.
+
+    P_x and P_u are diagonal, stored as vectors.
+    """
+
+    Px: np.ndarray
+    px: np.ndarray
+    Pu: np.ndarray
+    pu: np.ndarray
+    ps: float
+
+    def x_hat(self, x: np.ndarray) -> np.ndarray:
+        """x̂ = P_x⁻¹ (x - p_x)."""
+        return (np.asarray(x) - self.px) / self.Px
+
+    def u_hat(self, u: np.ndarray) -> np.ndarray:
+        """û = P_u⁻¹ (u - p_u)."""
+        return (np.asarray(u) - self.pu) / self.Pu
+
+    def x(self, x_hat: np.ndarray) -> np.ndarray:
+        return self.Px * np.asarray(x_hat) + self.px
+
+    def u(self, u_hat: np.ndarray) -> np.ndarray:
+        return self.Pu * np.asarray(u_hat) + self.pu
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """States (N, nx), FOH controls (N, nu) and dilation factor s = t_f - t_0 (physical units)."""
+
+    x: np.ndarray
+    u: np.ndarray
+    s: float
+
+    @property
+    def t(self) -> np.ndarray:
+        """Node times t_k = s τ_k, τ_k = (k-1)/(N-1)."""
+        return self.s * np.linspace(0.0, 1.0, self.x.shape[0])
+
+
+@dataclass(frozen=True)
+class Variables:
+    """Indices of the scaled decision variables of one convex subproblem."""
+
+    x: np.ndarray  # (N, nx)
+    u: np.ndarray  # (N, nu)
+    s: int
+    nu: np.ndarray  # (N-1, nx) virtual control ν̂, eq. (3.30)
+
+
+class SCvxProblem(Protocol):
+    """What a problem must provide to be solved by :func:`scvx`."""
+
+    nodes: int
+    scaling: Scaling
+
+    def dynamics(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """ẋ = f(x, u), vectorised over a leading axis."""
+
+    def jacobians(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(∂f/∂x, ∂f/∂u), vectorised over a leading axis."""
+
+    def initial_guess(self) -> Trajectory:
+        """First reference trajectory."""
+
+    def cost(self, traj: Trajectory) -> float:
+        """The problem's own cost of a trajectory, in the units of the linear cost that
+        :meth:`convexify` writes (scaled)."""
+
+    def convexify(self, program: ConicProgram, var: Variables, ref: Trajectory) -> None:
+        """Add the boundary conditions, the (linearised) constraints and the problem cost to
+        ``program`` in the scaled variables ``var``, linearised about ``ref``."""
+
+
+@dataclass(frozen=True)
+class SCvxSettings:
+    """Parameters of the SCvx loop (thesis §4.1 values as defaults where the thesis gives them).
+
+    Attributes
+    ----------
+    max_iterations : int
+    tolerance : float
+        δx_tol of the stopping rule (3.36), scaled state units.
+    vc_tolerance : float
+        Largest Σ_k ||ν̂_k||_1 accepted at convergence (scaled units).
+    vc_weight, tr_weight : float
+        Initial w_ν of (3.31) and w_tr of (3.32).
+    vc_weight_growth, vc_weight_max : float
+        w_ν ← min(w_ν × growth, max) after an iteration whose ν is above ``vc_tolerance``.
+    tr_weight_retry : float
+        Factor on w_tr for the one retry of a numerically failed subproblem.
+    tr_weight_min, tr_weight_max, tr_weight_factor : float
+        Bounds of w_tr and the factor by which it is changed by the ratio test.
+    rho_reject, rho_low, rho_high : float
+        Thresholds of the ratio test (see :func:`scvx`).
+    substeps : int
+        RK4 steps per interval in the discretisation.
+    """
+
+    max_iterations: int = 30
+    tolerance: float = 1e-3
+    vc_tolerance: float = 1e-5
+    vc_weight: float = 1.0e3
+    tr_weight: float = 10.0
+    vc_weight_growth: float = 1.0
+    vc_weight_max: float = 1.0e6
+    tr_weight_retry: float = 10.0
+    tr_weight_min: float = 1e-3
+    tr_weight_max: float = 1e3
+    tr_weight_factor: float = 4.0
+    rho_reject: float = 0.0
+    rho_low: float = 0.25
+    rho_high: float = 0.7
+    adaptation: str = "defect"
+    defect_reject: float = 3e-1
+    defect_high: float = 5e-2
+    defect_low: float = 5e-3
+    cost_stall: float = 1e-3
+    tr_weight_free: float = 1e-2
+    tr_weight_stall: float = 10.0
+    substeps: int = 4
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """Diagnostics of one SCvx iteration (scaled units)."""
+
+    step: float  # max_k ||x̂_k - x̄̂_k||_2, eq. (3.36)
+    virtual_control: float  # Σ_k ||ν̂_k||_1
+    defect: float  # max |P_x⁻¹ (x(τ_{k+1}) - x̄_{k+1})| of the reference, before the solve
+    new_defect: float  # linearisation error max |P_x⁻¹ defect(new) + ν̂| (unpredicted defect)
+    cost: float  # problem cost of the new solution (without penalties)
+    rho: float  # actual / predicted decrease of the penalised cost
+    tr_weight: float  # w_tr used
+    accepted: bool
+    solver_status: str
+    solver_iterations: int
+    solver_time_s: float
+
+
+@dataclass(frozen=True)
+class SCvxResult:
+    """Outcome of :func:`scvx`.
+
+    ``status`` is ``"converged"``, ``"iteration limit"`` or
+    ``"subproblem <Clarabel status>"`` (e.g. ``"subproblem PrimalInfeasible"``).
+    """
+
+    trajectory: Trajectory
+    converged: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+    history: list[IterationRecord] = field(default_factory=list)
+
+
+def add_dynamics(program: ConicProgram, var: Variables, disc: Discretization, sc: Scaling) -> None:
+    """Scaled discrete dynamics with virtual control, eqs. (3.30) and (3.33).
+
+    x̂_{k+1} = Â_k x̂_k + B̂⁻_k û_k + B̂⁺_k û_{k+1} + Ŝ_k ŝ + R̂_k + ν̂_k with
+    Â = P_x⁻¹ A P_x, B̂± = P_x⁻¹ B± P_u, Ŝ = P_x⁻¹ S p_s and
+    R̂ = P_x⁻¹ (A p_x + B⁻ p_u + B⁺ p_u + R - p_x).
+    """
+    K, nx, nu = disc.Bm.shape
+    inv = (1.0 / sc.Px)[None, :, None]
+    a_hat = inv * disc.A * sc.Px[None, None, :]
+    bm_hat = inv * disc.Bm * sc.Pu[None, None, :]
+    bp_hat = inv * disc.Bp * sc.Pu[None, None, :]
+    s_hat = disc.S * sc.ps / sc.Px
+    r_hat = (
+        np.einsum("kij,j->ki", disc.A, sc.px)
+        + np.einsum("kij,j->ki", disc.Bm + disc.Bp, sc.pu)
+        + disc.R
+        - sc.px
+    ) / sc.Px
+    rows = K * nx
+    idx = np.concatenate(
+        [
+            var.x[1:].reshape(rows, 1),
+            np.repeat(var.x[:-1], nx, axis=0),
+            np.repeat(var.u[:-1], nx, axis=0),
+            np.repeat(var.u[1:], nx, axis=0),
+            np.full((rows, 1), var.s),
+            var.nu.reshape(rows, 1),
+        ],
+        axis=1,
+    )
+    coef = np.concatenate(
+        [
+            -np.ones((rows, 1)),
+            a_hat.reshape(rows, nx),
+            bm_hat.reshape(rows, nu),
+            bp_hat.reshape(rows, nu),
+            s_hat.reshape(rows, 1),
+            np.ones((rows, 1)),
+        ],
+        axis=1,
+    )
+    program.add(ZERO, idx, coef, r_hat.reshape(rows))
+
+
+def _add_virtual_control_penalty(program: ConicProgram, var: Variables, weight: float) -> np.ndarray:
+    """w_ν Σ_k ||ν̂_k||_1, eq. (3.31), through an epigraph t ≥ |ν̂|."""
+    t = program.variable(*var.nu.shape)
+    n = t.size
+    ti, vi = t.reshape(n, 1), var.nu.reshape(n, 1)
+    program.add(NONNEG, np.hstack([ti, vi]), np.array([[1.0, -1.0]]), np.zeros(n))
+    program.add(NONNEG, np.hstack([ti, vi]), np.array([[1.0, 1.0]]), np.zeros(n))
+    program.add_linear(t, weight)
+    return t
+
+
+def _add_trust_region(program: ConicProgram, var: Variables, ref_hat: tuple, weight: float) -> None:
+    """w_tr Σ_k ||ẑ_k - z̄̂_k||², eq. (3.32), with z = (s, x, u) in scaled units."""
+    xh, uh, sh = ref_hat
+    for idx, val in ((var.x, xh), (var.u, uh), (np.array([var.s]), np.array([sh]))):
+        program.add_quadratic(idx, weight)
+        program.add_linear(idx, -2.0 * weight * np.ravel(val))
+
+
+def _subproblem(problem: SCvxProblem, ref: Trajectory, disc: Discretization, w_vc: float, w_tr: float):
+    sc = problem.scaling
+    n, nx = ref.x.shape
+    nu = ref.u.shape[1]
+    program = ConicProgram()
+    var = Variables(
+        x=program.variable(n, nx), u=program.variable(n, nu), s=int(program.variable()),
+        nu=program.variable(n - 1, nx),
+    )
+    add_dynamics(program, var, disc, sc)
+    _add_virtual_control_penalty(program, var, w_vc)
+    _add_trust_region(program, var, (sc.x_hat(ref.x), sc.u_hat(ref.u), ref.s / sc.ps), w_tr)
+    problem.convexify(program, var, ref)
+    return program, var
+
+
+def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxResult:
+    """Run SCvx from the problem's initial guess (thesis §3.4, Fig. 3.2).
+
+    Each iteration: discretise about the reference (propagation step), build the scaled SOCP with
+    virtual control and trust region (parameter update step), solve it with Clarabel (solve
+    step), and stop when max_k ||x̂_k - x̄̂_k||_2 < δx_tol (3.36) and Σ ||ν̂_k||_1 is below
+    ``vc_tolerance``.
+
+    Trust-region adaptation (beyond the thesis' fixed w_tr): the solution of the subproblem is
+    judged by the ratio ρ of the actual to the predicted decrease of the penalised cost
+    J = cost + w_ν Σ_k ||P_x⁻¹ defect_k||_1, the defect being that of the nonlinear propagation
+    (which the next discretisation computes anyway). ρ < ``rho_reject``: the step is rejected and
+    w_tr grows; ρ < ``rho_low``: accepted, w_tr grows; ρ > ``rho_high``: accepted, w_tr shrinks.
+    A large w_tr makes the problem a careful proximal method, a small one lets a well-linearised
+    problem converge in a few iterations.
+
+    Parameters
+    ----------
+    problem : SCvxProblem
+    settings : SCvxSettings
+
+    Returns
+    -------
+    SCvxResult
+        The last accepted solution and the outcome.
+    """
+    t_start = time.perf_counter()
+    sc = problem.scaling
+    cfg = settings
+
+    def propagate(traj: Trajectory) -> tuple[Discretization, np.ndarray]:
+        disc = foh_discretize(traj.x, traj.u, traj.s, problem.dynamics, problem.jacobians, cfg.substeps)
+        return disc, disc.defect(traj.x) / sc.Px
+
+    ref = problem.initial_guess()
+    disc, defect = propagate(ref)
+    defect_l1, defect_max = float(np.sum(np.abs(defect))), float(np.max(np.abs(defect)))
+    w_vc, w_tr = cfg.vc_weight, cfg.tr_weight
+    history: list[IterationRecord] = []
+    status, converged, it = "iteration limit", False, 0
+    closing = False
+    for it in range(1, cfg.max_iterations + 1):
+        sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr)
+        if not sol.ok and sol.status not in ("PrimalInfeasible", "DualInfeasible"):
+            w_tr *= cfg.tr_weight_retry
+            sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr)
+        if not sol.ok:
+            status = f"subproblem {sol.status}"
+            history.append(IterationRecord(np.nan, np.nan, defect_max, np.nan, np.nan, np.nan, w_tr,
+                                           False, sol.status, sol.iterations, sol.solve_time_s))
+            break
+        z = sol.z
+        x_hat, u_hat = z[var.x], z[var.u]
+        new = Trajectory(x=sc.x(x_hat), u=sc.u(u_hat), s=float(z[var.s]) * sc.ps)
+        step = float(np.max(np.linalg.norm(x_hat - sc.x_hat(ref.x), axis=1)))
+        vc = float(np.sum(np.abs(z[var.nu])))
+        cost_new = problem.cost(new)
+        if step < cfg.tolerance and vc < cfg.vc_tolerance:
+            history.append(IterationRecord(step, vc, defect_max, np.nan, cost_new, 1.0, w_tr, True,
+                                           sol.status, sol.iterations, sol.solve_time_s))
+            ref, converged, status = new, True, "converged"
+            break
+        disc_new, defect_new = propagate(new)
+        l1_new, max_new = float(np.sum(np.abs(defect_new))), float(np.max(np.abs(defect_new)))
+        # linearisation error: the defect the linear model did not predict (it predicted -ν̂)
+        lin_err = float(np.max(np.abs(defect_new + z[var.nu])))
+        j_ref = problem.cost(ref) + w_vc * defect_l1
+        predicted = j_ref - (cost_new + w_vc * vc)
+        actual = j_ref - (cost_new + w_vc * l1_new)
+        rho = actual / predicted if predicted > 1e-12 * max(1.0, abs(j_ref)) else 1.0
+        if cfg.adaptation == "ratio":
+            accepted = rho >= cfg.rho_reject
+            if rho < cfg.rho_low:
+                w_tr_next = w_tr * cfg.tr_weight_factor
+            elif rho > cfg.rho_high:
+                w_tr_next = w_tr / cfg.tr_weight_factor
+            else:
+                w_tr_next = w_tr
+        elif cfg.adaptation == "defect":
+            accepted = lin_err <= cfg.defect_reject
+            if lin_err > cfg.defect_high:
+                w_tr_next = w_tr * cfg.tr_weight_factor
+            elif lin_err < cfg.defect_low:
+                w_tr_next = w_tr / cfg.tr_weight_factor
+            else:
+                w_tr_next = w_tr
+        else:
+            accepted, w_tr_next = True, w_tr
+        consistent = max(defect_max, max_new) < cfg.defect_low and vc < cfg.vc_tolerance
+        if accepted and consistent and problem.cost(ref) - cost_new < cfg.cost_stall:
+            if w_tr <= cfg.tr_weight_free:
+                closing = True  # stopped paying with a negligible trust region: close out
+            else:
+                w_tr_next = min(w_tr_next, w_tr / cfg.tr_weight_factor)  # let it take larger steps
+        if closing:
+            w_tr_next = max(w_tr_next, w_tr * cfg.tr_weight_stall)
+        history.append(IterationRecord(step, vc, defect_max, lin_err, cost_new, rho, w_tr, accepted,
+                                       sol.status, sol.iterations, sol.solve_time_s))
+        w_tr = min(max(w_tr_next, cfg.tr_weight_min), cfg.tr_weight_max)
+        if accepted:
+            ref, disc, defect_l1, defect_max = new, disc_new, l1_new, max_new
+        if vc >= cfg.vc_tolerance:
+            w_vc = min(w_vc * cfg.vc_weight_growth, cfg.vc_weight_max)
+    return SCvxResult(ref, converged, status, it, time.perf_counter() - t_start, history)
+
+
+def _solve_iteration(problem, ref, disc, w_vc, w_tr) -> tuple[ConicSolution, Variables]:
+    program, var = _subproblem(problem, ref, disc, w_vc, w_tr)
+    return solve(program), var
