@@ -1,0 +1,72 @@
+"""``pdgsim plan SCENARIO [--set KEY=VALUE ...] [--funnel] --out plan.npz``: SCvx reference.
+
+Runs SCvx (thesis §3.4) on the scenario, writes the plan file of DESIGN.md and prints a short
+summary: status, iterations, t_f, final mass, solve time. Exit 1 and no plan file when SCvx did
+not converge, the message saying why (infeasible subproblem, iteration limit, ...); exit 2 on
+bad input. With ``--funnel`` the funnel is synthesised around the converged plan
+(:func:`pdgsim.funnelplan.add_funnel`) before saving.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from pdgsim.cli import add_scenario_arguments
+from pdgsim.errors import BadInput, JobFailed
+
+_REASONS = {
+    "iteration limit": "iteration limit reached",
+    "subproblem PrimalInfeasible": "infeasible convex subproblem (the landing looks infeasible)",
+    "subproblem DualInfeasible": "unbounded convex subproblem",
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_scenario_arguments(parser)
+    parser.add_argument("--out", required=True, metavar="PLAN.npz", help="plan file to write")
+    parser.add_argument("--funnel", action="store_true", help="also synthesise the funnel")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pdgsim.planfile import save_plan
+    from pdgsim.planning import solve_scenario
+    from pdgsim.scenario import load_scenario
+
+    out = Path(args.out)
+    if not out.parent.exists():
+        raise BadInput(f"--out: {args.out}: directory {out.parent} does not exist")
+    scenario = load_scenario(args.scenario, args.overrides)
+    plan, result = solve_scenario(scenario)
+    last = result.history[-1] if result.history else None
+    if not plan.converged:
+        reason = _REASONS.get(result.status, result.status)
+        detail = f" after {result.iterations} iterations"
+        if result.status == "iteration limit" and last is not None:
+            if last.virtual_control > 1e-3:
+                detail += (f": the dynamics could not be met (virtual control {last.virtual_control:.2e}"
+                           " remained), the landing looks infeasible")
+            else:
+                detail += f" (last step {last.step:.2e}, tolerance {scenario.planner.tolerance:.1e})"
+        raise JobFailed(f"SCvx did not converge: {reason}{detail}; no plan written")
+    if args.funnel:
+        try:
+            from pdgsim.funnelplan import add_funnel
+        except ModuleNotFoundError as exc:
+            if exc.name != "pdgsim.funnelplan":
+                raise
+            raise JobFailed("funnel synthesis is not available yet") from None
+        plan = add_funnel(plan, scenario)
+    try:
+        save_plan(plan, out)
+    except OSError as exc:
+        raise BadInput(f"--out: {args.out}: cannot write ({exc.strerror or exc})") from None
+    print(
+        f"{args.scenario}: {result.status} in {plan.iterations} iterations, "
+        f"t_f = {plan.t[-1]:.3f} s, final mass = {plan.x[-1, 0]:.1f} kg, "
+        f"solve time = {plan.solve_time_s:.3f} s"
+    )
+    if plan.has_funnel:
+        print(f"funnel: alpha = {plan.alpha:.4g}, synthesis time = {plan.funnel_time_s:.3f} s")
+    print(f"wrote {out}")
+    return 0
