@@ -58,16 +58,19 @@ class PlantSettings:
     cut_engine_at_touchdown : bool
         Shut the engine down at first ground contact.
     settle_time_s : float
-        Minimum time after touchdown before the vehicle may be declared settled, s.
+        The vehicle is settled once it has stayed still (``settle_speed``, ``settle_rate_deg``)
+        on the ground for this long after touchdown, s.
     settle_speed : float
-        The vehicle is settled when |v| and |ω| (rad/s) are both below this value.
+        Still means ‖v‖ below this, m/s ...
+    settle_rate_deg : float
+        ... and ‖ω‖ below this, deg/s.
     upright_tilt_max_deg : float
         A settled vehicle is upright if its tilt is at most this angle, deg.
     divergence_speed : float
         A speed (m/s) or angular rate (rad/s) above this is reported as a divergence.
     """
 
-    timestep: float = 0.001
+    timestep: float = 0.002
     actuator_update_s: float = 0.02
     force_update_s: float = 0.02
     actuator_lag_s: float = 0.0
@@ -76,14 +79,15 @@ class PlantSettings:
     leg_radius: float = 9.0
     foot_radius: float = 0.5
     foot_mass: float = 20.0
-    leg_armature: float = 230.0
+    leg_armature: float = 650.0
     leg_stiffness: float = 1.0e6
-    leg_damping: float = 1.5e5
+    leg_damping: float = 2.5e5
     leg_stroke: float = 1.0
     ground_friction: float = 0.8
     cut_engine_at_touchdown: bool = True
-    settle_time_s: float = 1.0
+    settle_time_s: float = 0.5
     settle_speed: float = 0.05
+    settle_rate_deg: float = 0.5
     upright_tilt_max_deg: float = 10.0
     divergence_speed: float = 1000.0
 
@@ -105,6 +109,7 @@ PLANT_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "plant.ground_friction": (0.0, None, False),
     "plant.settle_time_s": (0.0, None, False),
     "plant.settle_speed": (0.0, None, True),
+    "plant.settle_rate_deg": (0.0, None, True),
     "plant.upright_tilt_max_deg": (0.0, 90.0, True),
     "plant.divergence_speed": (0.0, None, True),
 }

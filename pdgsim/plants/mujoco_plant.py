@@ -250,6 +250,8 @@ class MujocoPlant:
         self._mass_model = BodyMassModel(s)
         self._x_buf = np.zeros(NX)
         self._hull = _airframe_ends(s)
+        self._reach = max(float(np.linalg.norm(self._feet, axis=1).max()) + s.foot_radius,
+                          float(np.linalg.norm(self._hull, axis=1).max()) + _AIRFRAME_RADIUS)
         self._foot_radius = s.foot_radius
         self._chunk = max(1, int(round(s.force_update_s / s.timestep))) if s.force_update_s > 0 else 1
         self.reset(scenario.initial_state(), 0.0)
@@ -291,6 +293,7 @@ class MujocoPlant:
         self._applied = np.zeros(6)
         self._events: list[Event] = []
         self._touchdown: dict[str, Any] | None = None
+        self._still_since: float | None = None
         self._diverged = False
         self._last_u = np.zeros(6)
         self._contact_on = True
@@ -329,13 +332,12 @@ class MujocoPlant:
             h_j = n_j * dt + (rest if j == pieces - 1 else 0.0)
             self._applied = self.actuators.update(u, h_j)
             while n_j > 0 and not self._diverged:
-                k = 1 if self._needs_fine_steps() else min(n_j, self._chunk)
-                self._advance(k, dt)
-                n_j -= k
+                fine = self._needs_fine_steps()
+                n_j -= self._advance(min(n_j, self._chunk), dt, fine)
         if rest and not self._diverged:
             self.model.opt.timestep = rest
             try:
-                self._advance(1, rest)
+                self._advance(1, rest, self._needs_fine_steps())
             finally:
                 self.model.opt.timestep = dt
         self._t = t_end
@@ -427,10 +429,12 @@ class MujocoPlant:
         m.body_subtreemass[0] = mass
         self._ipos = ipos
 
-    def _clearance(self, c_ib: np.ndarray) -> tuple[float, float]:
+    def _clearance(self) -> tuple[float, float]:
         """Lowest height above the ground of the feet and of the airframe, m."""
         d = self.data
-        z_row = c_ib[2]
+        w, x, y, z = d.qpos[3:7]
+        # third row of C_{I←B} from the unit quaternion: z_I components of the body axes
+        z_row = np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
         feet = self._feet[:, 2] + d.qpos[self._leg_q]
         foot_z = d.qpos[2] + self._feet[:, :2] @ z_row[:2] + feet * z_row[2] - self._foot_radius
         hull_z = d.qpos[2] + self._hull @ z_row - _AIRFRAME_RADIUS
@@ -448,9 +452,9 @@ class MujocoPlant:
         if landed:
             near = True
         else:
-            foot, hull = self._clearance(self._c_ib())
-            travel = abs(self.data.qvel[2]) * self._chunk * self.model.opt.timestep
-            near = min(foot, hull) < _NEAR_GROUND + 2.0 * travel
+            margin = _NEAR_GROUND + 2.0 * abs(self.data.qvel[2]) * self._chunk * self.model.opt.timestep
+            # cheap test first: the CoM height minus the farthest collision point
+            near = self.data.qpos[2] - self._reach < margin and min(self._clearance()) < margin
         if near != self._contact_on:
             self._contact_on = near
             flags = self.model.opt.disableflags
@@ -458,8 +462,12 @@ class MujocoPlant:
             self.model.opt.disableflags = (flags & ~bit) if near else (flags | bit)
         return near and not (landed and not self.actuators.engine_on)
 
-    def _advance(self, k: int, dt: float) -> None:
-        """One force update: hold actuator outputs, mass properties and wrenches for ``k`` steps."""
+    def _advance(self, k: int, dt: float, fine: bool) -> int:
+        """One force update: hold actuator outputs, mass properties and wrenches for ``k`` steps.
+
+        With ``fine`` the steps are taken one at a time and the update ends early at first ground
+        contact (touchdown, engine cut). Returns the number of steps taken.
+        """
         m, d = self.model, self.data
         h = k * dt
         t_mid = self._t + 0.5 * h
@@ -497,13 +505,30 @@ class MujocoPlant:
         d.xfrc_applied[self._vid, 0:3] = f_ext
         d.xfrc_applied[self._vid, 3:6] = t_ext
 
-        mujoco.mj_step(m, d, nstep=k)
-        self._steps += k
-        self._t = self._t + h
-        self._mass = max(self._mass + h * mdot, self._dry_mass)
+        taken = k
+        if fine:
+            for taken in range(1, k + 1):
+                mujoco.mj_step(m, d)
+                if self._touchdown is None:
+                    foot, hull = self._clearance()
+                    if min(foot, hull) <= 0.0:
+                        self._end_update(taken, dt, mdot)
+                        self._record_touchdown("foot" if foot <= hull else "airframe")
+                        self._after_update()
+                        return taken
+        else:
+            mujoco.mj_step(m, d, nstep=k)
+        self._end_update(taken, dt, mdot)
+        self._after_update()
+        return taken
+
+    def _end_update(self, steps: int, dt: float, mdot: float) -> None:
+        """Advance the plant clock and the mass (eq. 3.4) over ``steps`` MuJoCo steps."""
+        self._steps += steps
+        self._t += steps * dt
+        self._mass = max(self._mass + steps * dt * mdot, self._dry_mass)
         if self._mass <= self._dry_mass and self.actuators.engine_on:
             self.cut_engine("propellant exhausted")
-        self._after_update()
 
     def _kick(self, w: np.ndarray, h: float) -> None:
         """Eq. (4.5) position and Euler-angle rows as state kicks over an update of length h."""
@@ -519,18 +544,13 @@ class MujocoPlant:
         """Divergence, touchdown and settling checks after a force update."""
         d, s = self.data, self.settings
         bad = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
-        if bad or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        if bad or not math.isfinite(float(d.qpos.sum() + d.qvel.sum())):
             self._diverge("MuJoCo integration became unstable (bad qacc or non-finite state)")
             return
-        if np.max(np.abs(d.qvel[0:6])) > s.divergence_speed:
+        if float(np.abs(d.qvel[0:6]).max()) > s.divergence_speed:
             self._diverge(f"speed or angular rate above plant.divergence_speed = {s.divergence_speed}")
             return
-        if self._touchdown is None:
-            if self._contact_on:
-                foot, hull = self._clearance(self._c_ib())
-                if min(foot, hull) <= 0.0:
-                    self._record_touchdown("foot" if foot <= hull else "airframe")
-        elif not self._touchdown["settled"]:
+        if self._touchdown is not None and not self._touchdown["settled"]:
             self._check_settled()
 
     def _diverge(self, reason: str) -> None:
@@ -555,13 +575,18 @@ class MujocoPlant:
             self.cut_engine("touchdown")
 
     def _check_settled(self) -> None:
+        """"settled" once the vehicle has been still for ``plant.settle_time_s``."""
         s, d, td = self.settings, self.data, self._touchdown
-        if self._t - td["t"] < s.settle_time_s:
+        still = (np.linalg.norm(d.qvel[0:3]) <= s.settle_speed
+                 and np.linalg.norm(d.qvel[3:6]) <= math.radians(s.settle_rate_deg))
+        if not still:
+            self._still_since = None
             return
-        if np.linalg.norm(d.qvel[0:3]) > s.settle_speed or np.linalg.norm(d.qvel[3:6]) > s.settle_speed:
+        if self._still_since is None:
+            self._still_since = self._t
+        if self._t - self._still_since < s.settle_time_s - 1e-9:
             return
-        c_zz = self._c_ib()[2, 2]
-        tilt = math.degrees(math.acos(float(np.clip(c_zz, -1.0, 1.0))))
+        tilt = math.degrees(math.acos(float(np.clip(self._c_ib()[2, 2], -1.0, 1.0))))
         upright = tilt <= s.upright_tilt_max_deg
         td.update(settled=True, t_settled=self._t, upright=upright, final_tilt_deg=tilt)
         self._events.append(Event(self._t, "settled", {"upright": upright, "tilt_deg": tilt,
