@@ -165,8 +165,8 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
     -------
     dict
         ``success``, ``criterion_state``, ``final_errors``, ``fuel_used_kg``,
-        ``max_constraint_violation``, ``touchdown`` (plant with ground only), ``end``,
-        ``complete`` and run metadata.
+        ``max_constraint_violation`` (over the flight: up to the criterion state), ``touchdown``
+        (plant with ground only), ``end``, ``complete`` and run metadata.
     """
     scenario = run_scenario_of(log)
     t, x = log.series("/pdg/state", "x")
@@ -202,7 +202,8 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
         "fuel_used_kg": float(x[0, 0] - x_c[0]),
         "fuel_used_total_kg": float(x[0, 0] - x[-1, 0]),
         "max_constraint_violation": constraint_violations(
-            t, x, t_u, u, scenario.constraints, scenario.vehicle),
+            t[: i + 1], x[: i + 1], t_u[t_u < t[i]], u[t_u < t[i]], scenario.constraints,
+            scenario.vehicle),
         "end": ({k: v for k, v in ends[-1].items() if k != "event"} if ends
                 else {"reason": "log ends without an end event (writer killed?)",
                       "t": float(t[-1])}),

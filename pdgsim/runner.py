@@ -2,8 +2,8 @@
 
 At every sample t_k = t_0 + k / ``sim.sample_rate_hz`` the runner reads the plant state, asks the
 controller for a control, and holds it until the next sample (the plant takes as many internal
-steps as it needs inside one :meth:`Plant.step` call). The last hold is shortened so the run
-reaches the plan's final time exactly. Everything is logged through :class:`pdgsim.log.RunLogger`.
+steps as it needs inside one :meth:`Plant.step` call). The plan's final time t_f and the stop time
+are extra samples (the hold before each is shortened), so every plant is sampled exactly at t_f. Everything is logged through :class:`pdgsim.log.RunLogger`.
 
 A run ends (``/pdg/events`` ``{"event": "end", "reason": ...}``) with one of the reasons
 
@@ -41,6 +41,8 @@ from pdgsim.scenario import Scenario, to_toml
 
 #: Vehicle body drawn in Foxglove (m); the thesis stage is 3.66 m in diameter.
 _BODY_LENGTH, _BODY_DIAMETER = 40.0, 3.66
+#: Rate of the Foxglove thrust-vector updates on ``/pdg/scene``, Hz.
+_SCENE_RATE_HZ = 10.0
 
 
 @dataclass(frozen=True)
@@ -147,13 +149,14 @@ def simulate(
         raise ValueError(f"x0 must have shape ({NX},), got {x0.shape}")
     engine = np.asarray(scenario.vehicle.engine_offset, float)
     applied = getattr(plant, "applied_control", None)
+    thrust_every = max(1, round(sim.sample_rate_hz / _SCENE_RATE_HZ))
 
     plant.reset(x0, t0)
     if logger is not None:
         logger.scene_static(t0, plan.x[:, 1:4], _BODY_LENGTH, _BODY_DIAMETER)
     clock = _Clock(realtime)
     events: list[dict[str, Any]] = []
-    reason, k, t = "", 0, t0
+    reason, k, k_grid, t = "", 0, 0, t0
     eps = 1e-9 * max(1.0, abs(t_stop))
 
     def log_event(time_s: float, name: str, data: dict[str, Any]) -> None:
@@ -183,9 +186,15 @@ def simulate(
                 break
 
             upd = controller.update(t, x)
-            t_next = min(t0 + (k + 1) * period, t_stop)
-            if t_stop - t_next < eps:
-                t_next = t_stop
+            t_next = t0 + (k_grid + 1) * period
+            on_grid = True
+            for bound in (t_final, t_stop):  # the plan's end is always a sample, so is the stop
+                if t < bound - eps and t_next > bound - eps:
+                    on_grid = abs(t_next - bound) <= eps
+                    t_next = bound
+                    break
+            if on_grid:
+                k_grid += 1
             plant.step(upd.u, t_next - t)
             u_applied = np.asarray(applied(), float) if applied is not None else np.asarray(upd.u)
             if logger is not None:
@@ -196,7 +205,8 @@ def simulate(
                     logger.funnel(t, upd.V)
                 if disturbance is not None:
                     logger.disturbance(t, disturbance(t))
-                logger.thrust(t, u_applied, engine)
+                if k % thrust_every == 0:
+                    logger.thrust(t, u_applied, engine)
             for name in upd.events:
                 log_event(t, name, {"source": controller.name})
             for ev in plant.pop_events():

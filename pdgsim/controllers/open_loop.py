@@ -56,18 +56,23 @@ class OpenLoopController:
 
     def __init__(self, plan: Plan, scenario: Scenario | None = None, **options: object):
         self._t = np.asarray(plan.t, float)
-        self._x = np.asarray(plan.x, float)
-        self._u = np.asarray(plan.u, float)
+        # states and controls side by side: one FOH evaluation per update gives both
+        self._xu = np.hstack([np.asarray(plan.x, float), np.asarray(plan.u, float)])
         self._period = 0.0 if scenario is None else 1.0 / scenario.sim.sample_rate_hz
 
     def update(self, t: float, x: np.ndarray) -> ControlUpdate:
         """The mean plan control over the coming hold, and the reference at ``t``."""
         start = time.perf_counter()
-        u_ref = foh(self._t, self._u, t)
-        x_ref = foh(self._t, self._x, t)
-        t_f = self._t[-1]
-        u = u_ref
-        if self._period > 0.0 and t < t_f:
-            u = foh_hold_mean(self._t, self._u, t, min(t + self._period, t_f))
-        return ControlUpdate(u=u, x_ref=x_ref, u_ref=u_ref, status="ok",
+        tn = self._t
+        b = min(t + self._period, tn[-1])
+        if b > t:  # [t, breakpoints inside the hold, b]: trapezoid of the FOH is exact
+            pts = np.concatenate([[t], tn[(tn > t) & (tn < b)], [b]])
+            v = foh(tn, self._xu, pts)
+            w = np.diff(pts)
+            u = np.tensordot(w, 0.5 * (v[1:, 13:] + v[:-1, 13:]), axes=1) / (b - t)
+            ref = v[0]
+        else:
+            ref = foh(tn, self._xu, t)
+            u = ref[13:]
+        return ControlUpdate(u=u, x_ref=ref[:13], u_ref=ref[13:], status="ok",
                              solve_time_s=time.perf_counter() - start)
