@@ -29,6 +29,8 @@ from mcap.writer import CompressionType, Writer
 CHUNK_SIZE = 200 * 1024
 #: Wall-clock seconds between flushes.
 FLUSH_INTERVAL_S = 1.0
+#: Compact JSON (NaN allowed: a diverged state is logged as it is).
+_ENCODER = json.JSONEncoder(separators=(",", ":"))
 #: Foxglove frames.
 WORLD_FRAME, VEHICLE_FRAME = "world", "vehicle"
 
@@ -205,7 +207,7 @@ class RunLogger:
         """Write ``message`` (JSON-serialisable) on ``topic`` with log time ``t`` s."""
         ns = max(0, int(round(t * 1e9)))
         self._writer.add_message(self._channel(topic), log_time=ns, publish_time=ns,
-                                 data=json.dumps(message, separators=(",", ":")).encode())
+                                 data=_ENCODER.encode(message).encode())
 
     def maybe_flush(self) -> None:
         """Close the chunk in progress and flush the file if a flush interval has passed."""

@@ -22,6 +22,7 @@ stream for the eq. (4.5) disturbance schedule and one for the plant (wind gusts)
 from __future__ import annotations
 
 import importlib.metadata
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -98,12 +99,12 @@ def disturbance_for(scenario: Scenario, plan: Plan, rng: np.random.Generator) ->
     return sample_disturbances(plan.t, d.bound_translational, d.bound_rotational, rng)
 
 
-def _diverged(x: np.ndarray, target: np.ndarray, limit: float) -> str | None:
-    if not np.all(np.isfinite(x)):
+def _diverged(x: np.ndarray, target: tuple[float, float, float], limit: float) -> str | None:
+    if not math.isfinite(float(x.sum())):  # NaN and inf propagate through the sum
         return "non-finite state"
     if x[0] <= 0.0:
         return "non-positive mass"
-    dist = float(np.linalg.norm(x[1:4] - target))
+    dist = math.dist(x[1:4].tolist(), target)
     if dist > limit:
         return f"{dist:.0f} m from the target (sim.divergence_distance_m = {limit:g})"
     return None
@@ -143,7 +144,7 @@ def simulate(
     t_final = float(plan.t[-1])
     has_ground = hasattr(plant, "touchdown")
     t_stop = t_final + (sim.settle_time_s if has_ground else 0.0)
-    target = np.asarray(scenario.target.position, float)
+    target = tuple(float(v) for v in scenario.target.position)
     x0 = scenario.initial_state() if x0 is None else np.asarray(x0, float)
     if x0.shape != (NX,):
         raise ValueError(f"x0 must have shape ({NX},), got {x0.shape}")

@@ -154,3 +154,33 @@ def test_bad_input_exits_2_with_one_line(argv, needle, plans, tmp_path, capsys) 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and needle in err, err
     assert not (tmp_path / "o.mcap").exists()
+
+
+def test_funnel_topic_and_v_figure(plans, tmp_path, capsys) -> None:
+    """A controller that reports V gets ``/pdg/funnel`` and the V(t) figure (fig. 4.20 style)."""
+    from dataclasses import replace
+
+    from pdgsim.controllers.open_loop import OpenLoopController
+    from pdgsim.log import RunLogger
+    from pdgsim.planfile import load_plan
+    from pdgsim.plants.analytic import AnalyticPlant
+    from pdgsim.runner import run_metadata, simulate
+
+    s = load_scenario(THESIS)
+    plan = load_plan(plans["miss"])
+    inner = OpenLoopController(plan, s)
+
+    class WithV:
+        name = "open-loop"
+
+        def update(self, t, x):
+            return replace(inner.update(t, x), V=0.5 + 0.01 * t)
+
+    out = tmp_path / "v.mcap"
+    with RunLogger(out, run_metadata(s, "analytic", "open-loop", 0, plan),
+                   plan_nodes={"t": plan.t, "x": plan.x, "u": plan.u}) as logger:
+        simulate(s, plan, WithV(), AnalyticPlant(s), logger)
+    assert main(["report", str(out), "--json", "--plots", str(tmp_path / "f")]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["max_V"] == pytest.approx(0.5 + 0.01 * (plan.t[-1] - 0.02), abs=1e-9)
+    assert (tmp_path / "f" / "funnel_V.png").exists()
