@@ -79,7 +79,8 @@ def constraint_violations(
     State constraints are evaluated on the state samples, input constraints on the applied
     controls; rates (3.17) from differences of consecutive controls. Disabled constraints give
     ``None``. Units: mass kg, angles deg, speed m/s, ω deg/s, thrust N, throttle rate N/s,
-    gimbal rate deg/s (the (3.17) form ‖E_xy Ḟ‖ / z_Bᵀ F), torque N m.
+    gimbal rate deg/s (the (3.17) form ‖E_xy Ḟ‖ / z_Bᵀ F, and ``gimbal_angle_rate``: the rate of
+    the gimbal angle δ itself, which (3.17) approximates and actuators limit), torque N m.
 
     Parameters
     ----------
@@ -131,6 +132,14 @@ def constraint_violations(
         with np.errstate(divide="ignore", invalid="ignore"):
             rate = np.degrees(np.linalg.norm(fdot[:, :2], axis=1) / fz)
         out["gimbal_rate"] = worst(np.where(fz > 0.0, rate, np.nan) - c.gimbal_rate_max_deg)
+    # the gimbal angle's own rate: (3.17) is a convex stand-in for it, actuators limit this one
+    if c.gimbal_rate_max_deg is None or len(u) < 2:
+        out["gimbal_angle_rate"] = None if c.gimbal_rate_max_deg is None else 0.0
+    else:
+        delta = np.degrees(np.arctan2(np.linalg.norm(f[:, :2], axis=1), f[:, 2]))
+        ddelta = np.abs(np.diff(delta)[keep]) / dt[keep]
+        lit = (fn[:-1][keep] > 0.0) & (fn[1:][keep] > 0.0)
+        out["gimbal_angle_rate"] = worst(np.where(lit, ddelta, 0.0) - c.gimbal_rate_max_deg)
     out["torque"] = worst(np.abs(u[:, 3:6]).max(axis=1) - c.torque_max) if len(u) else 0.0
     return out
 

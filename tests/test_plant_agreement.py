@@ -59,6 +59,18 @@ def test_analytic_plant_reproduces_the_plan_nodes(plan: Plan, logs: dict[str, Ru
     assert abs(x[-1, 0] - plan.x[-1, 0]) <= 1.0
 
 
+def test_mujoco_actuators_deliver_the_plan(plan: Plan, logs: dict[str, RunLog]) -> None:
+    """Open loop can only agree if the actuators deliver the commands: a plan that breaks an
+    actuator limit (e.g. the gimbal-angle rate, which (3.17) only approximates) fails here."""
+    msgs = [m for m in logs["mujoco"].topic("/pdg/control") if m["t"] < plan.t[-1] - 0.05]
+    u = np.array([m["u"] for m in msgs])
+    u_cmd = np.array([m["u_cmd"] for m in msgs])
+    rel = np.abs(u - u_cmd).max(axis=1) / np.abs(u_cmd).max(axis=1)
+    k = int(np.argmax(rel))
+    assert rel[k] < 1e-6, (f"MuJoCo actuators changed the plan's control at t = {msgs[k]['t']:.2f} s "
+                           f"(commanded {u_cmd[k].round(0)}, applied {u[k].round(0)})")
+
+
 def test_analytic_and_mujoco_agree_over_the_whole_flight(plan: Plan, logs: dict[str, RunLog]) -> None:
     ta, xa = logs["analytic"].series("/pdg/state", "x")
     tm, xm = logs["mujoco"].series("/pdg/state", "x")
