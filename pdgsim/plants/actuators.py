@@ -1,9 +1,11 @@
 """Actuator model of a physical plant: what the engine and the RCS deliver for a commanded u.
 
 The commanded thrust F_B is limited in magnitude to [F_min, F_max] (eq. 3.14), its direction to the
-gimbal cone δ ≤ δ_max (eq. 3.16) and, from one output update to the next, in magnitude rate
-(throttle rate Ḟ_max) and in direction rate (gimbal rate δ̇_max), the physical limits that the
-thesis approximates convexly in eq. (3.17). The RCS torque saturates per axis at τ_max (eq. 3.18).
+gimbal cone δ ≤ δ_max (eq. 3.16) and, from one output update to the next, by the throttle-rate and
+gimbal-rate limits in the form the thesis defines them, eq. (3.17): the axial thrust rate
+|z_Bᵀ Ḟ| ≤ Ḟ_max and the lateral thrust rate ‖E_xy Ḟ‖ ≤ δ̇_max z_Bᵀ F (for small gimbal angles δ̇ F).
+A plan that satisfies (3.17) is therefore delivered unchanged; one that violates it is slowed down.
+The RCS torque saturates per axis at τ_max (eq. 3.18).
 An optional first-order lag (time constant ``lag_s``) acts on the limited command before the rate
 limits. The engine is lit from reset until :meth:`Actuators.cut`; a cut engine delivers no thrust.
 
@@ -57,20 +59,6 @@ def _limit_cone(d: np.ndarray, half_angle: float | None) -> np.ndarray:
         return np.array([math.sin(half_angle), 0.0, math.cos(half_angle)])
     s = math.sin(half_angle) / lateral
     return np.array([d[0] * s, d[1] * s, math.cos(half_angle)])
-
-
-def _rotate_towards(d0: np.ndarray, d1: np.ndarray, max_angle: float) -> np.ndarray:
-    """Unit vector from d0 towards d1 by at most ``max_angle`` (great-circle interpolation)."""
-    cosang = float(np.clip(d0 @ d1, -1.0, 1.0))
-    angle = math.acos(cosang)
-    if angle <= max_angle:
-        return d1
-    perp = d1 - cosang * d0
-    n = np.linalg.norm(perp)
-    if n < _EPS:  # opposite directions: any perpendicular will do
-        perp = np.cross(d0, _EZ if abs(d0[2]) < 0.9 else np.array([1.0, 0.0, 0.0]))
-        n = np.linalg.norm(perp)
-    return math.cos(max_angle) * d0 + math.sin(max_angle) * perp / n
 
 
 class Actuators:
@@ -137,17 +125,21 @@ class Actuators:
         return np.concatenate([self.force, self.torque])
 
     def _rate_limited(self, target: np.ndarray, h: float) -> np.ndarray:
-        """Throttle-rate and gimbal-rate limits from the previous output to ``target``."""
+        """Eq. (3.17) over one interval: axial change ≤ Ḟ_max h, lateral change ≤ δ̇_max F_z h."""
         lim = self.limits
-        mag0 = float(np.linalg.norm(self.force))
-        mag = float(np.linalg.norm(target))
-        if mag0 < _EPS or mag < _EPS:
-            return target
-        mag = min(max(mag, lim.thrust_min), lim.thrust_max)
+        delta = target - self.force
         if lim.throttle_rate_max is not None:
-            step = lim.throttle_rate_max * h
-            mag = min(max(mag, mag0 - step), mag0 + step)
-        d = target / np.linalg.norm(target)
+            step = lim.throttle_rate_max * h * (1.0 + 1e-9)
+            delta[2] = min(max(delta[2], -step), step)
         if lim.gimbal_rate_max is not None:
-            d = _rotate_towards(self.force / mag0, d, lim.gimbal_rate_max * h)
-        return mag * _limit_cone(d, lim.gimbal_max)
+            f_z = max(self.force[2], self.force[2] + delta[2], 0.0)
+            step = lim.gimbal_rate_max * f_z * h * (1.0 + 1e-9)
+            lateral = math.hypot(delta[0], delta[1])
+            if lateral > step:
+                delta[0:2] *= step / lateral
+        out = self.force + delta
+        mag = float(np.linalg.norm(out))
+        if mag < _EPS:
+            return out
+        clipped = min(max(mag, lim.thrust_min), lim.thrust_max)
+        return clipped * _limit_cone(out / mag, lim.gimbal_max)

@@ -165,6 +165,10 @@ def build_model(scenario: Scenario, settings: PlantSettings) -> mujoco.MjModel:
     spec.option.viscosity = 0.0
 
     m_b, ipos, j_b = BodyMassModel(settings)(scenario.initial.mass, np.asarray(v.inertia, float))
+    why = _check_inertia(j_b)
+    if why is not None:
+        raise BadInput(f"{scenario.source}: vehicle.inertia: {why} (feet of plant.foot_mass = "
+                       f"{settings.foot_mass} kg at plant.leg_radius = {settings.leg_radius} m)")
     body = spec.body("vehicle")
     body.mass, body.ipos, body.inertia = m_b, ipos, j_b
     spec.site("engine_pivot").pos = np.asarray(v.engine_offset, float)
