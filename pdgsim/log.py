@@ -143,6 +143,18 @@ def quaternion_inertial_from_body(euler: np.ndarray) -> tuple[float, float, floa
             cf * ct * sp - sf * st * cp, cf * ct * cp + sf * st * sp)
 
 
+_PRIMITIVES = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models")
+
+
+def _entity(t: float, frame: str, eid: str, locked: bool, **primitives: list) -> dict[str, Any]:
+    """A complete foxglove.SceneEntity (every primitive list present, empty unless given)."""
+    ent: dict[str, Any] = {"timestamp": _stamp(t), "frame_id": frame, "id": eid,
+                           "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": locked,
+                           "metadata": []}
+    ent.update({name: primitives.get(name, []) for name in _PRIMITIVES})
+    return ent
+
+
 def _xyz(v: np.ndarray) -> dict[str, float]:
     return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
 
@@ -191,6 +203,7 @@ class RunLogger:
         self._writer.flush()
         self._last_flush = time.perf_counter()
         self._closed = False
+        self._thrust_shown = False
 
     # ------------------------------------------------------------------ low level
     def _channel(self, topic: str) -> int:
@@ -276,16 +289,14 @@ class RunLogger:
         ident = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
         origin = {"position": _xyz(np.zeros(3)), "orientation": ident}
         self.write("/pdg/scene", t, {"deletions": [], "entities": [
-            {"timestamp": _stamp(t), "frame_id": WORLD_FRAME, "id": "reference_path",
-             "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False,
-             "lines": [{"type": 0, "pose": origin, "thickness": 0.5, "scale_invariant": False,
-                        "points": pts, "color": {"r": 0.2, "g": 0.6, "b": 1.0, "a": 1.0}}]},
-            {"timestamp": _stamp(t), "frame_id": VEHICLE_FRAME, "id": "body",
-             "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": True,
-             "cylinders": [{"pose": origin,
-                            "size": {"x": body_diameter, "y": body_diameter, "z": body_length},
-                            "bottom_scale": 1.0, "top_scale": 1.0,
-                            "color": {"r": 0.9, "g": 0.9, "b": 0.9, "a": 0.8}}]},
+            _entity(t, WORLD_FRAME, "reference_path", False, lines=[{
+                "type": 0, "pose": origin, "thickness": 0.5, "scale_invariant": False,
+                "points": pts, "color": {"r": 0.2, "g": 0.6, "b": 1.0, "a": 1.0},
+                "colors": [], "indices": []}]),
+            _entity(t, VEHICLE_FRAME, "body", True, cylinders=[{
+                "pose": origin, "size": {"x": body_diameter, "y": body_diameter, "z": body_length},
+                "bottom_scale": 1.0, "top_scale": 1.0,
+                "color": {"r": 0.9, "g": 0.9, "b": 0.9, "a": 0.8}}]),
         ]})
 
     def thrust(self, t: float, u: np.ndarray, engine_offset: np.ndarray,
@@ -294,15 +305,19 @@ class RunLogger:
         f = np.asarray(u[:3], float)
         mag = float(np.linalg.norm(f))
         if mag <= 0.0 or not np.isfinite(mag):
+            if self._thrust_shown:  # engine off: remove the arrow
+                self._thrust_shown = False
+                self.write("/pdg/scene", t, {"deletions": [
+                    {"timestamp": _stamp(t), "type": 0, "id": "thrust"}], "entities": []})
             return
+        self._thrust_shown = True
         length = mag * metres_per_newton
         self.write("/pdg/scene", t, {"deletions": [], "entities": [
-            {"timestamp": _stamp(t), "frame_id": VEHICLE_FRAME, "id": "thrust",
-             "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": True,
-             "arrows": [{"pose": {"position": _xyz(engine_offset), "orientation": _quat_to(-f / mag)},
-                         "shaft_length": 0.7 * length, "shaft_diameter": 0.8,
-                         "head_length": 0.3 * length, "head_diameter": 1.6,
-                         "color": {"r": 1.0, "g": 0.5, "b": 0.0, "a": 1.0}}]}]})
+            _entity(t, VEHICLE_FRAME, "thrust", True, arrows=[{
+                "pose": {"position": _xyz(engine_offset), "orientation": _quat_to(-f / mag)},
+                "shaft_length": 0.7 * length, "shaft_diameter": 0.8,
+                "head_length": 0.3 * length, "head_diameter": 1.6,
+                "color": {"r": 1.0, "g": 0.5, "b": 0.0, "a": 1.0}}])]})
 
 
 def jsonable(value: Any) -> Any:

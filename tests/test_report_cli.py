@@ -184,3 +184,18 @@ def test_funnel_topic_and_v_figure(plans, tmp_path, capsys) -> None:
     report = json.loads(capsys.readouterr().out)
     assert report["max_V"] == pytest.approx(0.5 + 0.01 * (plan.t[-1] - 0.02), abs=1e-9)
     assert (tmp_path / "f" / "funnel_V.png").exists()
+
+
+def test_run_without_plan_plans_the_scenario_and_lands(tmp_path, capsys) -> None:
+    """``pdgsim run`` without ``--plan`` runs SCvx first; the thesis plan flown open loop on the
+    analytic plant meets the thesis criterion (exit 0)."""
+    out = tmp_path / "self.mcap"
+    rc = main(["run", THESIS, "--controller", "open-loop", "--plant", "analytic", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "SUCCESS" in text
+    assert main(["report", str(out), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["success"] is True and report["criterion_state"]["at"] == "plan_end"
+    _, _, meta = _last_state(out)
+    assert meta["plan_file"] == "(planned by pdgsim run)" and meta["plan_converged"] == "True"
