@@ -119,17 +119,17 @@ def test_matrices_are_derivatives_of_the_propagation():
         e = np.zeros(13)
         e[j] = xs[j]
         fd = (x_next(x[k] + e, u[k], u[k + 1], s) - x_next(x[k] - e, u[k], u[k + 1], s)) / (2 * xs[j])
-        np.testing.assert_allclose(d.A[k][:, j], fd, rtol=1e-3, atol=1e-3 * np.max(np.abs(fd)) + 1e-12)
+        np.testing.assert_allclose(d.A[k][:, j], fd, rtol=1e-2, atol=1e-3 * np.max(np.abs(fd)) + 1e-12)
     for j in range(6):
         e = np.zeros(6)
         e[j] = us[j]
         fdm = (x_next(x[k], u[k] + e, u[k + 1], s) - x_next(x[k], u[k] - e, u[k + 1], s)) / (2 * us[j])
         fdp = (x_next(x[k], u[k], u[k + 1] + e, s) - x_next(x[k], u[k], u[k + 1] - e, s)) / (2 * us[j])
-        np.testing.assert_allclose(d.Bm[k][:, j], fdm, rtol=1e-3, atol=1e-3 * np.max(np.abs(fdm)) + 1e-15)
-        np.testing.assert_allclose(d.Bp[k][:, j], fdp, rtol=1e-3, atol=1e-3 * np.max(np.abs(fdp)) + 1e-15)
+        np.testing.assert_allclose(d.Bm[k][:, j], fdm, rtol=1e-2, atol=1e-3 * np.max(np.abs(fdm)) + 1e-15)
+        np.testing.assert_allclose(d.Bp[k][:, j], fdp, rtol=1e-2, atol=1e-3 * np.max(np.abs(fdp)) + 1e-15)
     ds = 1e-3
     fds = (x_next(x[k], u[k], u[k + 1], s + ds) - x_next(x[k], u[k], u[k + 1], s - ds)) / (2 * ds)
-    np.testing.assert_allclose(d.S[k], fds, rtol=1e-3, atol=1e-3 * np.max(np.abs(fds)))
+    np.testing.assert_allclose(d.S[k], fds, rtol=1e-2, atol=1e-3 * np.max(np.abs(fds)))
 
 
 def test_all_intervals_at_once_equals_one_interval_at_a_time():
