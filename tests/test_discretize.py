@@ -103,15 +103,17 @@ def test_affine_model_reproduces_the_reference_propagation():
 
 
 def test_matrices_are_derivatives_of_the_propagation():
-    """A_k, B±_k, S_k against central finite differences of the nonlinear interval map."""
+    """A_k, B±_k, S_k against central finite differences of the nonlinear interval map.
+
+    Both sides carry the RK4 quadrature error (4th order); 16 steps make it < 1e-4 relative."""
     x, u, s = _reference(n=4)
-    d = foh_discretize(x, u, s, _f, _jac, substeps=8)
+    d = foh_discretize(x, u, s, _f, _jac, substeps=16)
     k = 1
 
     def x_next(xk, uk, uk1, sk):
         xs, us = x.copy(), u.copy()
         xs[k], us[k], us[k + 1] = xk, uk, uk1
-        return foh_discretize(xs, us, sk, _f, _jac, substeps=8).x_next[k]
+        return foh_discretize(xs, us, sk, _f, _jac, substeps=16).x_next[k]
 
     xs = np.array([100.0, 1.0, 1.0, 1.0, 0.1, 0.1, 0.1, 1e-3, 1e-3, 1e-3, 1e-4, 1e-4, 1e-4])
     us = np.array([1e2, 1e2, 1e2, 10.0, 10.0, 10.0])
@@ -119,17 +121,17 @@ def test_matrices_are_derivatives_of_the_propagation():
         e = np.zeros(13)
         e[j] = xs[j]
         fd = (x_next(x[k] + e, u[k], u[k + 1], s) - x_next(x[k] - e, u[k], u[k + 1], s)) / (2 * xs[j])
-        np.testing.assert_allclose(d.A[k][:, j], fd, rtol=1e-2, atol=1e-3 * np.max(np.abs(fd)) + 1e-12)
+        np.testing.assert_allclose(d.A[k][:, j], fd, rtol=1e-3, atol=1e-3 * np.max(np.abs(fd)) + 1e-12)
     for j in range(6):
         e = np.zeros(6)
         e[j] = us[j]
         fdm = (x_next(x[k], u[k] + e, u[k + 1], s) - x_next(x[k], u[k] - e, u[k + 1], s)) / (2 * us[j])
         fdp = (x_next(x[k], u[k], u[k + 1] + e, s) - x_next(x[k], u[k], u[k + 1] - e, s)) / (2 * us[j])
-        np.testing.assert_allclose(d.Bm[k][:, j], fdm, rtol=1e-2, atol=1e-3 * np.max(np.abs(fdm)) + 1e-15)
-        np.testing.assert_allclose(d.Bp[k][:, j], fdp, rtol=1e-2, atol=1e-3 * np.max(np.abs(fdp)) + 1e-15)
+        np.testing.assert_allclose(d.Bm[k][:, j], fdm, rtol=1e-3, atol=1e-3 * np.max(np.abs(fdm)) + 1e-15)
+        np.testing.assert_allclose(d.Bp[k][:, j], fdp, rtol=1e-3, atol=1e-3 * np.max(np.abs(fdp)) + 1e-15)
     ds = 1e-3
     fds = (x_next(x[k], u[k], u[k + 1], s + ds) - x_next(x[k], u[k], u[k + 1], s - ds)) / (2 * ds)
-    np.testing.assert_allclose(d.S[k], fds, rtol=1e-2, atol=1e-3 * np.max(np.abs(fds)))
+    np.testing.assert_allclose(d.S[k], fds, rtol=1e-3, atol=1e-3 * np.max(np.abs(fds)))
 
 
 def test_all_intervals_at_once_equals_one_interval_at_a_time():
