@@ -298,6 +298,7 @@ class MujocoPlant:
         self._events: list[Event] = []
         self._touchdown: dict[str, Any] | None = None
         self._still_since: float | None = None
+        self._accel = np.zeros(3)  # of the CoM over the last force update, for the drag
         self._diverged = False
         self._last_u = np.zeros(6)
         self._contact_on = True
@@ -494,8 +495,10 @@ class MujocoPlant:
         f_ext = np.zeros(3)
         t_ext = np.zeros(3)
         if self._drag_on:
+            # eq. (3.7) at the mid-update velocity, predicted with the acceleration of the last
+            # update (the drag is held for the whole update)
             x = self._x_buf  # aerodynamic_force reads v_I and Θ only
-            x[4:7] = d.qvel[0:3]
+            x[4:7] = d.qvel[0:3] + (0.5 * h) * self._accel
             x[7:10] = euler_from_dcm(c_ib.T)
             wind = self.wind(t_mid) if self._wind_on else None
             f_drag = c_ib @ aerodynamic_force(x, self._p, wind=wind)
@@ -509,6 +512,7 @@ class MujocoPlant:
         d.xfrc_applied[self._vid, 0:3] = f_ext
         d.xfrc_applied[self._vid, 3:6] = t_ext
 
+        v_start = d.qvel[0:3].copy()
         taken = k
         if fine:
             for taken in range(1, k + 1):
@@ -523,6 +527,7 @@ class MujocoPlant:
         else:
             mujoco.mj_step(m, d, nstep=k)
         self._end_update(taken, dt, mdot)
+        self._accel = (d.qvel[0:3] - v_start) / (taken * dt)
         self._after_update()
         return taken
 
