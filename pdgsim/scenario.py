@@ -90,7 +90,7 @@ class Sim:
 
     sample_rate_hz: float = 50.0
     analytic_step_s: float = 0.02
-    settle_time_s: float = 3.0
+    settle_time_s: float = 5.0
     wall_time_limit_s: float = 600.0
     divergence_distance_m: float = 5000.0
 
