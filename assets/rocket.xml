@@ -16,7 +16,7 @@
 -->
 <mujoco model="pdgsim_rocket">
   <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
-  <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81" density="0" viscosity="0"/>
+  <option timestep="0.002" integrator="RK4" gravity="0 0 -9.81" density="0" viscosity="0"/>
   <size memory="1M"/>
 
   <visual>
@@ -55,9 +55,11 @@
       <site name="engine_pivot" pos="0 0 -3" size="0.4" rgba="1 0.4 0 1"/>
       <site name="cp" pos="0 0 1.5" size="0.3" rgba="0 0.6 1 1"/>
 
-      <!-- landing legs: rigid struts on the airframe, a sprung foot on a slide joint along z_B.
-           The foot mass gives the leg spring-damper a finite inertia; keep
-           leg_damping * timestep / foot_mass below about 1 for RK4 stability. -->
+      <!-- landing legs: rigid struts on the airframe, a sprung foot on a slide joint along z_B
+           (shock absorber: stiffness, damping, hard stop at the stroke). The joint armature is
+           the reflected inertia of the absorber's moving parts: with the light foot it is the
+           inertia the damper acts on, so RK4 stays stable (damping * timestep / (foot mass +
+           armature) below about 1) without adding mass to the vehicle. -->
       <geom name="strut_px" class="visual" type="capsule" fromto="1.8 0 -12 9 0 -19.5" size="0.2"/>
       <geom name="strut_nx" class="visual" type="capsule" fromto="-1.8 0 -12 -9 0 -19.5" size="0.2"/>
       <geom name="strut_py" class="visual" type="capsule" fromto="0 1.8 -12 0 9 -19.5" size="0.2"/>
@@ -65,26 +67,26 @@
 
       <body name="foot_px" pos="9 0 -19.5">
         <joint name="leg_px" type="slide" axis="0 0 1" range="-0.2 1.0" stiffness="1e6"
-               damping="1.5e5"/>
-        <inertial pos="0 0 0" mass="250" diaginertia="25 25 25"/>
+               damping="2.5e5" armature="650"/>
+        <inertial pos="0 0 0" mass="20" diaginertia="2 2 2"/>
         <geom name="foot_px" class="collide" type="sphere" size="0.5" rgba="0.3 0.3 0.3 1"/>
       </body>
       <body name="foot_nx" pos="-9 0 -19.5">
         <joint name="leg_nx" type="slide" axis="0 0 1" range="-0.2 1.0" stiffness="1e6"
-               damping="1.5e5"/>
-        <inertial pos="0 0 0" mass="250" diaginertia="25 25 25"/>
+               damping="2.5e5" armature="650"/>
+        <inertial pos="0 0 0" mass="20" diaginertia="2 2 2"/>
         <geom name="foot_nx" class="collide" type="sphere" size="0.5" rgba="0.3 0.3 0.3 1"/>
       </body>
       <body name="foot_py" pos="0 9 -19.5">
         <joint name="leg_py" type="slide" axis="0 0 1" range="-0.2 1.0" stiffness="1e6"
-               damping="1.5e5"/>
-        <inertial pos="0 0 0" mass="250" diaginertia="25 25 25"/>
+               damping="2.5e5" armature="650"/>
+        <inertial pos="0 0 0" mass="20" diaginertia="2 2 2"/>
         <geom name="foot_py" class="collide" type="sphere" size="0.5" rgba="0.3 0.3 0.3 1"/>
       </body>
       <body name="foot_ny" pos="0 -9 -19.5">
         <joint name="leg_ny" type="slide" axis="0 0 1" range="-0.2 1.0" stiffness="1e6"
-               damping="1.5e5"/>
-        <inertial pos="0 0 0" mass="250" diaginertia="25 25 25"/>
+               damping="2.5e5" armature="650"/>
+        <inertial pos="0 0 0" mass="20" diaginertia="2 2 2"/>
         <geom name="foot_ny" class="collide" type="sphere" size="0.5" rgba="0.3 0.3 0.3 1"/>
       </body>
     </body>

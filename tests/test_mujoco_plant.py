@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -103,6 +104,15 @@ def test_plant_protocol_and_initial_state():
     plant.reset(x0, 5.0)
     assert plant.t == 5.0
     np.testing.assert_allclose(plant.state(), x0, atol=1e-9)
+    for k in range(25):
+        plant.step(_profile(0.02 * k), 0.02)
+    # body + feet: the reported CoM and its velocity are MuJoCo's own subtree CoM and velocity
+    mujoco.mj_forward(plant.model, plant.data)
+    mujoco.mj_subtreeVel(plant.model, plant.data)
+    vid = plant.model.body("vehicle").id
+    x = plant.state()
+    np.testing.assert_allclose(x[1:4], plant.data.subtree_com[vid], atol=1e-8)
+    np.testing.assert_allclose(x[4:7], plant.data.subtree_linvel[vid], atol=1e-8)
 
 
 def test_agrees_with_analytic_model_high_up():

@@ -5,12 +5,13 @@ MuJoCo integrates the rigid-body motion (RK4, ``plant.timestep``); the analytic 
 
 - **mass depletion**, eq. (3.4): ṁ = -α‖F_B‖ - β while the engine is lit, with the *delivered*
   thrust; the body's mass, inertia (scaled with mass when ``plant.scale_inertia_with_mass``) and
-  inertial offset are rewritten before every force update (the vehicle body is not a "simple"
-  body, so MuJoCo rebuilds its mass matrix from them; ``mj_setConst`` is never called);
+  inertial offset are rewritten before every force update so that body + feet have exactly the
+  vehicle's mass, CoM and inertia (the body is ``simple="false"`` and has child bodies, so MuJoCo
+  rebuilds its mass matrix from them every step; ``mj_setConst`` is never called);
 - **thrust**: a site motor at the gimbal pivot ``vehicle.engine_offset``; the delivered thrust
   direction (body frame) is written into ``actuator_gear`` and its magnitude into ``ctrl``, after the
-  limits of :mod:`pdgsim.plants.actuators` (thrust range, gimbal angle and rate, throttle rate,
-  optional first-order lag);
+  limits of :mod:`pdgsim.plants.actuators` (thrust range, gimbal cone, throttle and gimbal rate
+  in the form of eq. 3.17, optional first-order lag);
 - **RCS**: three site motors producing torques about the body axes, saturating at ``torque_max``;
 - **drag**, eq. (3.7), from the air-relative velocity (``[wind]``), applied through
   ``xfrc_applied`` at the centre of pressure ``vehicle.cp_offset`` (``xfrc_applied`` is a world-frame
@@ -21,10 +22,14 @@ MuJoCo integrates the rigid-body motion (RK4, ``plant.timestep``); the analytic 
 - **ground contact** through four compliant landing legs whose feet touch the ground when the CoM
   is at ``plant.touchdown_height``; the engine is cut at first contact.
 
-The actuator outputs, mass properties, drag and disturbance wrench are held constant over a
-*force update* of at most ``plant.force_update_s`` (MuJoCo takes ``nstep`` steps inside it); the mass
-is the exact mid-update value of its linear decrease. Near the ground, before touchdown, updates
-happen every MuJoCo step so the contact and engine cut are resolved to one step.
+The actuator outputs change once per ``plant.actuator_update_s``; mass properties, drag and the
+disturbance wrench are held constant over a *force update* of at most ``plant.force_update_s``
+(MuJoCo takes ``nstep`` steps inside it): the mass is the exact mid-update value of its linear
+decrease and the drag is evaluated at the predicted mid-update velocity (on the thesis plan this
+costs < 1 mm against updating every step, at a fifth of the wall time). Higher than 2 m (plus
+the descent of one update) above the ground, contact detection is off; closer, the steps of an
+update are taken one at a time with a geometric contact check after each, so touchdown and the
+engine cut are resolved to one MuJoCo step.
 
 State convention (DESIGN.md): x = [m, r_I, v_I, Θ (3-2-1), ω_B]. r_I and v_I are those of the
 vehicle's centre of mass (legs included); Θ comes from the body quaternion through C_{I←B}
