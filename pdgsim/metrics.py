@@ -149,16 +149,25 @@ def run_scenario_of(log: RunLog) -> Scenario:
     return loads_scenario(log.run["scenario"], source=f"{log.path} (run metadata)")
 
 
-def _touchdown(log: RunLog) -> dict[str, Any] | None:
+def _touchdown(log: RunLog, scenario: Scenario, x_last: np.ndarray) -> dict[str, Any] | None:
+    """First-contact values from the plant's "touchdown" event, and whether the vehicle stood
+    upright once settled ("settled" event); without one, ``upright_at_end`` judges the last state
+    with the plant's own tilt limit."""
     td = log.events("touchdown")
     if not td:
         return None
     out = {k: v for k, v in td[0].items() if k not in ("event", "source")}
     settled = log.events("settled")
+    out["settled"] = bool(settled)
     if settled:
         out["settled_t"] = settled[-1]["t"]
         if "upright" in settled[-1]:
             out["upright_after_settle"] = bool(settled[-1]["upright"])
+    else:
+        limit = getattr(scenario.extra.get("plant"), "upright_tilt_max_deg", 10.0)
+        tilt = float(np.degrees(tilt_angle(x_last[7:10])))
+        out["final_tilt_deg"] = tilt
+        out["upright_at_end"] = bool(tilt <= limit)
     return out
 
 
@@ -184,7 +193,7 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
     t_u, u = log.series("/pdg/control", "u")
     meta = log.run
     t_f = float(meta.get("plan_t_final", "nan"))
-    touchdown = _touchdown(log)
+    touchdown = _touchdown(log, scenario, x[-1])
     t_crit, at = t[-1], "last_logged"
     if math.isfinite(t_f) and t[-1] >= t_f - 1e-6:
         t_crit, at = t_f, "plan_end"

@@ -105,3 +105,15 @@ def test_same_scenario_and_seed_give_an_identical_state_log(plant: str, plan: Pl
     c = _states(s2, plan, plant, tmp_path / "c.mcap")
     m = min(len(a), len(c))
     assert not np.array_equal(a[:m], c[:m])
+
+
+def test_mujoco_report_has_touchdown_and_success(logs: dict[str, RunLog]) -> None:
+    from pdgsim.metrics import run_metrics
+
+    m = run_metrics(logs["mujoco"])
+    td = m["touchdown"]
+    assert {"vertical_speed", "horizontal_speed", "tilt_deg"} <= set(td)
+    assert td.get("upright_after_settle", td.get("upright_at_end")) is True
+    assert m["criterion_state"]["at"] == "plan_end"
+    assert m["success"] is True and run_metrics(logs["analytic"])["success"] is True
+    assert m["end"]["reason"] in ("settled", "plan_end")
