@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from mcap.writer import Writer
 
 from pdgsim.cli import main
 from pdgsim.metrics import constraint_violations, landing_check
@@ -144,11 +145,20 @@ def test_report_plots_and_text(plans, tmp_path, capsys) -> None:
       "--plan", "PLAN", "--out", "OUT"], "--seed"),
     (["report", "NOTMCAP"], "not an MCAP file"),
     (["report", "/nonexistent/run.mcap"], "no such run log"),
+    (["report", "NORUN"], "not a pdgsim run log"),
 ])
 def test_bad_input_exits_2_with_one_line(argv, needle, plans, tmp_path, capsys) -> None:
     not_mcap = tmp_path / "plan_as_log.mcap"
     not_mcap.write_bytes(Path(plans["miss"]).read_bytes())
-    argv = [{"OUT": str(tmp_path / "o.mcap"), "NOTMCAP": str(not_mcap),
+    other = tmp_path / "other.mcap"  # a valid MCAP file that is not a pdgsim run log
+    with open(other, "wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema(name="x", encoding="jsonschema", data=b"{}")
+        cid = w.register_channel(topic="/other", message_encoding="json", schema_id=sid)
+        w.add_message(cid, log_time=0, publish_time=0, data=b"{}")
+        w.finish()
+    argv = [{"OUT": str(tmp_path / "o.mcap"), "NOTMCAP": str(not_mcap), "NORUN": str(other),
              "PLAN": str(plans["miss"])}.get(a, a) for a in argv]
     assert main(argv) == 2
     err = capsys.readouterr().err
