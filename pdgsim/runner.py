@@ -173,7 +173,8 @@ def simulate(
                 logger.state(t, x)
             why = _diverged(x, target, sim.divergence_distance_m)
             if why is not None:
-                log_event(t, "divergence", {"reason": why})
+                if reason != "divergence":  # the plant may have said so already
+                    log_event(t, "divergence", {"reason": why, "source": "runner"})
                 reason = "divergence"
                 break
             if reason:

@@ -162,3 +162,23 @@ def test_sigkill_mid_run_keeps_the_data_up_to_the_last_flush(tmp_path) -> None:
     from pdgsim.cli import main
 
     assert main(["report", str(out), "--json"]) == 0
+
+
+def test_messages_validate_against_their_schemas(disturbed_run) -> None:
+    jsonschema = pytest.importorskip("jsonschema")
+    path, _ = disturbed_run
+    checked: dict[str, int] = {}
+    with open(path, "rb") as f:
+        validators = {}
+        for schema, channel, message in make_reader(f).iter_messages():
+            if checked.get(channel.topic, 0) >= 25:
+                continue
+            if channel.topic not in validators:
+                doc = json.loads(schema.data)
+                jsonschema.Draft202012Validator.check_schema(doc)
+                validators[channel.topic] = jsonschema.Draft202012Validator(doc)
+            validators[channel.topic].validate(json.loads(message.data))
+            checked[channel.topic] = checked.get(channel.topic, 0) + 1
+    assert len(checked) >= 8
+    assert not validators["/pdg/state"].is_valid({"t": 0.0, "x": [0.0] * 12})  # not vacuous
+    assert not validators["/pdg/control"].is_valid({"t": 0.0})
