@@ -28,6 +28,11 @@ class PlantSettings:
         (``mj_step(..., nstep=k)``), s. The runner's control sample is split into pieces no longer
         than this. ``0`` updates them every MuJoCo step (slowest, the reference for accuracy).
         Within 2 m of the ground (and after touchdown) the plant always updates every step.
+    rate_limits : str
+        Form of the throttle- and gimbal-rate limits: ``"thesis"`` (eq. 3.17: axial thrust rate
+        and lateral thrust rate ≤ δ̇_max F_z; a plan feasible for (3.17) is delivered unchanged) or
+        ``"physical"`` (thrust-magnitude rate and angular rate of the thrust direction; a model
+        mismatch for plans made with (3.17)). See :mod:`pdgsim.plants.actuators`.
     actuator_lag_s : float
         Time constant of a first-order lag on the commanded thrust vector and RCS torque, s.
         ``0`` (default) disables it; use it in model-mismatch studies.
@@ -73,6 +78,7 @@ class PlantSettings:
     timestep: float = 0.002
     actuator_update_s: float = 0.02
     force_update_s: float = 0.02
+    rate_limits: str = "thesis"
     actuator_lag_s: float = 0.0
     scale_inertia_with_mass: bool = True
     touchdown_height: float = 20.0

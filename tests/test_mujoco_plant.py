@@ -274,6 +274,26 @@ def test_actuator_limits_are_applied():
     assert np.all(act.update(np.r_[tilted, 0, 0, 0], 0.02)[:3] == 0.0)
 
 
+def test_physical_rate_limits_bound_magnitude_rate_and_gimbal_angle_rate():
+    lim = ActuatorLimits(thrust_min=1e5, thrust_max=1e6, gimbal_max=math.radians(20.0),
+                         throttle_rate_max=8e4, gimbal_rate_max=math.radians(10.0),
+                         torque_max=0.0, rate_form="physical")
+    act = Actuators(lim)
+    act.update(np.array([0.0, 0.0, 5e5, 0, 0, 0]), 0.02)
+    target = 7e5 * np.array([math.sin(0.3), 0.0, math.cos(0.3)])
+    angle = 0.0
+    for k in range(1, 6):
+        out = act.update(np.r_[target, 0, 0, 0], 0.02)
+        assert np.linalg.norm(out[:3]) == pytest.approx(5e5 + 8e4 * 0.02 * k, rel=1e-8)
+        new = math.atan2(out[0], out[2])
+        assert new - angle == pytest.approx(math.radians(10.0) * 0.02, rel=1e-8)
+        angle = new
+    with pytest.raises(ValueError, match="rate_form"):
+        ActuatorLimits(1e5, 1e6, None, None, None, 0.0, rate_form="bogus")
+    with pytest.raises(BadInput, match="plant.rate_limits"):
+        MujocoPlant(load_scenario(THESIS, ['plant.rate_limits="bogus"']))
+
+
 def test_actuator_lag_is_first_order():
     lim = ActuatorLimits(thrust_min=0.0, thrust_max=1e6, gimbal_max=None, throttle_rate_max=None,
                          gimbal_rate_max=None, torque_max=1e4, lag_s=0.2)

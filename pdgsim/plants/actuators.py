@@ -1,10 +1,16 @@
 """Actuator model of a physical plant: what the engine and the RCS deliver for a commanded u.
 
 The commanded thrust F_B is limited in magnitude to [F_min, F_max] (eq. 3.14), its direction to the
-gimbal cone δ ≤ δ_max (eq. 3.16) and, from one output update to the next, by the throttle-rate and
-gimbal-rate limits in the form the thesis defines them, eq. (3.17): the axial thrust rate
-|z_Bᵀ Ḟ| ≤ Ḟ_max and the lateral thrust rate ‖E_xy Ḟ‖ ≤ δ̇_max z_Bᵀ F (for small gimbal angles δ̇ F).
-A plan that satisfies (3.17) is therefore delivered unchanged; one that violates it is slowed down.
+gimbal cone δ ≤ δ_max (eq. 3.16) and, from one output update to the next, by a throttle-rate and a
+gimbal-rate limit in one of two forms (``ActuatorLimits.rate_form``):
+
+- ``"thesis"`` (default): as the thesis defines them, eq. (3.17): the axial thrust rate
+  |z_Bᵀ Ḟ| ≤ Ḟ_max and the lateral thrust rate ‖E_xy Ḟ‖ ≤ δ̇_max z_Bᵀ F. A plan that satisfies
+  (3.17) is delivered unchanged, so the open-loop comparison with the analytic model is fair;
+- ``"physical"``: the limits (3.17) approximates: the thrust magnitude rate |d‖F‖/dt| ≤ Ḟ_max and
+  the angular rate of the thrust direction ≤ δ̇_max (a model-mismatch option: a plan that is
+  feasible for (3.17) may be slowed down).
+
 The RCS torque saturates per axis at τ_max (eq. 3.18).
 An optional first-order lag (time constant ``lag_s``) acts on the limited command before the rate
 limits. The engine is lit from reset until :meth:`Actuators.cut`; a cut engine delivers no thrust.
@@ -25,6 +31,8 @@ from guidance.params import Constraints
 
 _EZ = np.array([0.0, 0.0, 1.0])
 _EPS = 1e-9
+#: Forms of the throttle- and gimbal-rate limits (module docstring).
+RATE_FORMS = ("thesis", "physical")
 
 
 @dataclass(frozen=True)
@@ -38,16 +46,22 @@ class ActuatorLimits:
     gimbal_rate_max: float | None
     torque_max: float
     lag_s: float = 0.0
+    rate_form: str = "thesis"
 
     @classmethod
-    def from_constraints(cls, c: Constraints, lag_s: float = 0.0) -> "ActuatorLimits":
+    def from_constraints(cls, c: Constraints, lag_s: float = 0.0,
+                         rate_form: str = "thesis") -> "ActuatorLimits":
         """Actuator limits from the thesis constraint table (§3.3, eqs. 3.14-3.18)."""
         rad = (lambda v: None if v is None else math.radians(v))
         return cls(
             thrust_min=c.thrust_min, thrust_max=c.thrust_max, gimbal_max=rad(c.gimbal_max_deg),
             throttle_rate_max=c.throttle_rate_max, gimbal_rate_max=rad(c.gimbal_rate_max_deg),
-            torque_max=c.torque_max, lag_s=lag_s,
+            torque_max=c.torque_max, lag_s=lag_s, rate_form=rate_form,
         )
+
+    def __post_init__(self) -> None:
+        if self.rate_form not in RATE_FORMS:
+            raise ValueError(f"rate_form must be one of {RATE_FORMS} (got {self.rate_form!r})")
 
 
 def _limit_cone(d: np.ndarray, half_angle: float | None) -> np.ndarray:
@@ -59,6 +73,20 @@ def _limit_cone(d: np.ndarray, half_angle: float | None) -> np.ndarray:
         return np.array([math.sin(half_angle), 0.0, math.cos(half_angle)])
     s = math.sin(half_angle) / lateral
     return np.array([d[0] * s, d[1] * s, math.cos(half_angle)])
+
+
+def _rotate_towards(d0: np.ndarray, d1: np.ndarray, max_angle: float) -> np.ndarray:
+    """Unit vector from d0 towards d1 by at most ``max_angle`` (great-circle interpolation)."""
+    cosang = float(np.clip(d0 @ d1, -1.0, 1.0))
+    angle = math.acos(cosang)
+    if angle <= max_angle:
+        return d1
+    perp = d1 - cosang * d0
+    n = float(np.linalg.norm(perp))
+    if n < _EPS:  # opposite directions: any perpendicular will do
+        perp = np.array([-d0[2], 0.0, d0[0]]) if abs(d0[1]) < 0.9 else np.array([0.0, d0[2], -d0[1]])
+        n = float(np.linalg.norm(perp))
+    return math.cos(max_angle) * d0 + math.sin(max_angle) * perp / n
 
 
 class Actuators:
@@ -125,6 +153,19 @@ class Actuators:
         return np.concatenate([self.force, self.torque])
 
     def _rate_limited(self, target: np.ndarray, h: float) -> np.ndarray:
+        """Throttle- and gimbal-rate limits over one interval, from the previous output."""
+        if self.limits.rate_form == "physical":
+            out = self._physical_rates(target, h)
+        else:
+            out = self._thesis_rates(target, h)
+        lim = self.limits
+        mag = float(np.linalg.norm(out))
+        if mag < _EPS:
+            return out
+        clipped = min(max(mag, lim.thrust_min), lim.thrust_max)
+        return clipped * _limit_cone(out / mag, lim.gimbal_max)
+
+    def _thesis_rates(self, target: np.ndarray, h: float) -> np.ndarray:
         """Eq. (3.17) over one interval: axial change ≤ Ḟ_max h, lateral change ≤ δ̇_max F_z h."""
         lim = self.limits
         delta = target - self.force
@@ -137,9 +178,19 @@ class Actuators:
             lateral = math.hypot(delta[0], delta[1])
             if lateral > step:
                 delta[0:2] *= step / lateral
-        out = self.force + delta
-        mag = float(np.linalg.norm(out))
-        if mag < _EPS:
-            return out
-        clipped = min(max(mag, lim.thrust_min), lim.thrust_max)
-        return clipped * _limit_cone(out / mag, lim.gimbal_max)
+        return self.force + delta
+
+    def _physical_rates(self, target: np.ndarray, h: float) -> np.ndarray:
+        """|Δ‖F‖| ≤ Ḟ_max h and the thrust direction turns by at most δ̇_max h."""
+        lim = self.limits
+        mag0 = float(np.linalg.norm(self.force))
+        mag = float(np.linalg.norm(target))
+        if mag0 < _EPS or mag < _EPS:
+            return target
+        if lim.throttle_rate_max is not None:
+            step = lim.throttle_rate_max * h * (1.0 + 1e-9)
+            mag = min(max(mag, mag0 - step), mag0 + step)
+        d = target / float(np.linalg.norm(target))
+        if lim.gimbal_rate_max is not None:
+            d = _rotate_towards(self.force / mag0, d, lim.gimbal_rate_max * h * (1.0 + 1e-9))
+        return mag * d

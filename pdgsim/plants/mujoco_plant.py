@@ -50,7 +50,7 @@ from guidance.dynamics import NX, aerodynamic_force
 from guidance.params import model_params
 from pdgsim.disturbance import DisturbanceSchedule
 from pdgsim.errors import BadInput
-from pdgsim.plants.actuators import ActuatorLimits, Actuators
+from pdgsim.plants.actuators import RATE_FORMS, ActuatorLimits, Actuators
 from pdgsim.plants.base import Event
 from pdgsim.plant_settings import PlantSettings
 from pdgsim.scenario import Scenario
@@ -245,7 +245,11 @@ class MujocoPlant:
         self.wind = WindField(_section(scenario, "wind", WindSettings), rng)
         self._wind_on = self.wind.gusty or np.any(self.wind.mean != 0.0)
         self.disturbance = disturbance
-        self.actuators = Actuators(ActuatorLimits.from_constraints(scenario.constraints, s.actuator_lag_s))
+        if s.rate_limits not in RATE_FORMS:
+            raise BadInput(f"{scenario.source}: plant.rate_limits: must be one of "
+                           f"{', '.join(RATE_FORMS)} (got {s.rate_limits!r})")
+        self.actuators = Actuators(ActuatorLimits.from_constraints(
+            scenario.constraints, s.actuator_lag_s, s.rate_limits))
 
         self.model = build_model(scenario, s)
         self.data = mujoco.MjData(self.model)
