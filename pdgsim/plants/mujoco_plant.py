@@ -238,7 +238,6 @@ class MujocoPlant:
         self._dry_mass = scenario.vehicle.dry_mass
         self._inertia = np.asarray(scenario.vehicle.inertia, float)
         self._r_cp = np.asarray(scenario.vehicle.cp_offset, float)
-        self._g = np.asarray(scenario.environment.gravity, float)
         self._drag_on = self._p.k_drag > 0.0 and np.any(self._p.C_A != 0.0)
         if rng is None:
             rng = np.random.default_rng([scenario.seed, 0])
@@ -300,7 +299,7 @@ class MujocoPlant:
         d.qvel[0:3] = x0[4:7]
         d.qvel[3:6] = x0[10:13]
         d.time = float(t0)
-        self._t0, self._steps, self._t = float(t0), 0, float(t0)
+        self._t = float(t0)
         self._set_mass_properties(self._mass)
         self.actuators.reset()
         self._applied = np.zeros(6)
@@ -542,7 +541,6 @@ class MujocoPlant:
 
     def _end_update(self, steps: int, dt: float, mdot: float) -> None:
         """Advance the plant clock and the mass (eq. 3.4) over ``steps`` MuJoCo steps."""
-        self._steps += steps
         self._t += steps * dt
         self._mass = max(self._mass + steps * dt * mdot, self._dry_mass)
         if self._mass <= self._dry_mass and self.actuators.engine_on:
