@@ -28,6 +28,7 @@ from pdgsim.errors import BadInput
 from pdgsim.plant_settings import PLANT_RANGES, PlantSettings
 from pdgsim.wind import WIND_RANGES, WindSettings
 from guidance.params import Constraints, Environment, PlannerSettings, Vehicle
+from guidance.funnel.settings import RANGES as FUNNEL_RANGES, FunnelSettings
 
 Vec3 = tuple[float, float, float]
 
@@ -107,6 +108,7 @@ SECTIONS: dict[str, type] = {
     "sim": Sim,
     "wind": WindSettings,
     "plant": PlantSettings,
+    "funnel": FunnelSettings,
 }
 
 #: key → (lower, upper, strict-lower): range checks applied after type checks.
@@ -143,6 +145,7 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "sim.divergence_distance_m": (0.0, None, True),
     **WIND_RANGES,
     **PLANT_RANGES,
+    **FUNNEL_RANGES,
 }
 _POSITIVE_VECTORS = ("vehicle.inertia",)
 

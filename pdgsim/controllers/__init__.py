@@ -21,6 +21,7 @@ CONTROLLER_NAMES = ("open-loop", "funnel", "funnel-mpc", "standard-mpc", "recomp
 #: Available controllers: name → "module:Class".
 CONTROLLERS: dict[str, str] = {
     "open-loop": "pdgsim.controllers.open_loop:OpenLoopController",
+    "funnel": "pdgsim.controllers.funnel:FunnelController",
 }
 
 

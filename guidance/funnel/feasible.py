@@ -1,0 +1,139 @@
+"""Feasible ellipsoids Q_max, R_max at each node, eqs. (3.59) and (3.62), for the sets (4.2)-(4.3).
+
+(3.59) asks for the maximum-volume ellipsoid x̄ ⊕ ε_{Q_max} inside the polytope
+{x : a_iᵀ x ≤ b_i}: max log det Z s.t. ||Z a_i|| + a_iᵀ x̄ ≤ b_i, Z ⪰ 0 (Q_max = Z²).
+:func:`max_volume_ellipsoid` solves that log-det problem for any polytope. The sets of (4.2) are
+boxes: the intersection of the absolute bounds x_lb ≤ x ≤ x_ub and the deviation bounds
+δx_lb ≤ x - x̄ ≤ δx_ub. For a box around its centre the log-det problem has the closed-form
+solution Z = diag(d) with d_k the distance from x̄_k to the nearer face (Hadamard's inequality);
+:func:`box_ellipsoid` returns it and the test suite checks it against the log-det solve.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from guidance.dynamics import NU, NX
+from guidance.funnel.settings import FunnelSettings
+from guidance.params import Constraints, Vehicle
+
+
+class InfeasibleReference(ValueError):
+    """The reference touches or leaves a feasible set, so no funnel around it fits."""
+
+
+def max_volume_ellipsoid(a: np.ndarray, b: np.ndarray, center: np.ndarray,
+                         radius_max: float | None = None) -> np.ndarray:
+    """Max-volume ellipsoid centred at ``center`` inside {y : a y ≤ b}, eq. (3.59)/(3.62).
+
+    Parameters
+    ----------
+    a : (m, n) half-space normals;  b : (m,) offsets;  center : (n,)
+    radius_max : float, optional
+        The bound Z ⪯ x_max I of (3.59).
+
+    Returns
+    -------
+    (n, n) Q_max = Z², the shape matrix of {y : (y - c)ᵀ Q_max⁻¹ (y - c) ≤ 1}.
+    """
+    import cvxpy as cp
+
+    a = np.asarray(a, float)
+    slack = np.asarray(b, float) - a @ np.asarray(center, float)
+    if np.any(slack <= 0):
+        raise InfeasibleReference("the centre is not inside the polytope")
+    n = a.shape[1]
+    Z = cp.Variable((n, n), PSD=True)
+    cons = [cp.norm(Z @ a[i], 2) <= slack[i] for i in range(a.shape[0])]
+    if radius_max is not None:
+        cons.append(Z << radius_max * np.eye(n))
+    cp.Problem(cp.Maximize(cp.log_det(Z)), cons).solve(solver=cp.CLARABEL)
+    Zv = 0.5 * (Z.value + Z.value.T)
+    return Zv @ Zv
+
+
+def box_ellipsoid(lower: np.ndarray, upper: np.ndarray, center: np.ndarray) -> np.ndarray:
+    """Closed-form solution of (3.59) for a box: Q_max = diag(d²), d = distance to nearer face.
+
+    Parameters
+    ----------
+    lower, upper : (..., n) box bounds;  center : (..., n) inside the box
+
+    Returns
+    -------
+    (..., n, n)
+
+    Raises
+    ------
+    InfeasibleReference
+        If a centre lies on or outside its box.
+    """
+    d = np.minimum(np.asarray(upper) - center, center - np.asarray(lower))
+    if np.any(d <= 0):
+        bad = np.argwhere(d <= 0)[0]
+        raise InfeasibleReference(f"reference on or outside the feasible box at index {tuple(bad)}")
+    return d[..., :, None] ** 2 * np.eye(d.shape[-1])
+
+
+def state_box(vehicle: Vehicle, constraints: Constraints, settings: FunnelSettings
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """x_lb, x_ub of eq. (4.3) (disabled speed/ω limits give no bound)."""
+    inf = np.inf
+    v_max = constraints.speed_max if constraints.speed_max is not None else inf
+    w_max = math.radians(constraints.omega_max_deg) if constraints.omega_max_deg is not None else inf
+    lo = np.concatenate([[vehicle.dry_mass], settings.position_lower, [-v_max] * 3,
+                         [-math.pi] * 3, [-w_max] * 3])
+    hi = np.concatenate([[vehicle.wet_mass], settings.position_upper, [v_max] * 3,
+                         [math.pi] * 3, [w_max] * 3])
+    return lo, hi
+
+
+def input_box(constraints: Constraints) -> tuple[np.ndarray, np.ndarray]:
+    """u_lb, u_ub of eq. (4.3): |F_x|, |F_y| ≤ F_max, F_min ≤ F_z ≤ F_max, |τ| ≤ τ_max."""
+    f_max, f_min, t_max = constraints.thrust_max, constraints.thrust_min, constraints.torque_max
+    lo = np.array([-f_max, -f_max, f_min, -t_max, -t_max, -t_max])
+    hi = np.array([f_max, f_max, f_max, t_max, t_max, t_max])
+    return lo, hi
+
+
+def deviation_bounds(settings: FunnelSettings, terminal: bool = False) -> np.ndarray:
+    """δx_ub of eq. (4.3) (or δx_ub,f when ``terminal``), shape (13,)."""
+    s = settings
+    if terminal:
+        vals = (s.dxf_mass, s.dxf_position, s.dxf_velocity, math.radians(s.dxf_euler_deg),
+                math.radians(s.dxf_omega_deg))
+    else:
+        vals = (s.dx_mass, s.dx_position, s.dx_velocity, math.radians(s.dx_euler_deg),
+                math.radians(s.dx_omega_deg))
+    return np.concatenate([[vals[0]], [vals[1]] * 3, [vals[2]] * 3, [vals[3]] * 3, [vals[4]] * 3])
+
+
+def feasible_ellipsoids(x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
+                        constraints: Constraints, settings: FunnelSettings
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Q_max (N, 13, 13) and R_max (N, 6, 6) of eqs. (3.59), (3.62) for the sets (4.2).
+
+    The last node uses the terminal set X_f (tighter deviation bounds).
+
+    Parameters
+    ----------
+    x_ref : (N, 13), u_ref : (N, 6) reference at the nodes
+    vehicle, constraints, settings
+
+    Returns
+    -------
+    Q_max, R_max
+    """
+    x_ref = np.asarray(x_ref, float)
+    u_ref = np.asarray(u_ref, float)
+    lo, hi = state_box(vehicle, constraints, settings)
+    dev = np.broadcast_to(deviation_bounds(settings), x_ref.shape).copy()
+    dev[-1] = deviation_bounds(settings, terminal=True)
+    q_max = box_ellipsoid(np.maximum(lo, x_ref - dev), np.minimum(hi, x_ref + dev), x_ref)
+    ulo, uhi = input_box(constraints)
+    du = np.array([settings.du_force] * 3 + [settings.du_torque] * 3)
+    r_max = box_ellipsoid(np.maximum(ulo, u_ref - du), np.minimum(uhi, u_ref + du), u_ref)
+    assert q_max.shape[1:] == (NX, NX) and r_max.shape[1:] == (NU, NU)
+    return q_max, r_max

@@ -1,0 +1,141 @@
+"""Lipschitz estimates γ_i by spatio-temporal sampling, eqs. (3.70)-(3.73).
+
+For a sample η in the funnel ε_Q(t) with ξ = K(t) η, the channels must carry the remainder
+E p = r = f(x̄ + η, ū + ξ) - f(x̄, ū) - A(t) η - B(t) ξ (3.40), with A(t), B(t) the linear
+interpolation of the node Jacobians used by the LMIs. The inner problem (3.73),
+
+    Γ*(η) = min_Δ ||Δ||₂ + w_vc ||v||   s.t.  r = E Δ q + v,   q = C η + D ξ,
+
+has a closed form: for p = Δq the smallest ||Δ||₂ is ||p||/||q|| (Δ = p qᵀ/||q||²), and the
+smallest p with E p = r is the minimum-norm solution E⁺ r. For w_vc larger than
+1/(σ_min(E) ||q||) the optimal virtual control is the part of r outside range(E), so
+
+    Γ*(η) = ||E'⁺ r|| / ||L [η; ξ]||,    v = r - E' E'⁺ r,
+
+exact (v = 0) whenever r ∈ range(E), as for the nine channels of §4.2.1 (position rows are
+linear). The outer problem (3.70) is replaced by the sample maximum (3.72) over N_s samples per
+node, drawn at times around the node and on/inside the ellipsoid, everything in scaled units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidance.dynamics import dynamics
+from guidance.funnel.channels import ChannelMatrices
+from guidance.funnel.reference import DenseReference
+from guidance.funnel.scaling import Scaling
+from guidance.params import ModelParams
+
+
+@dataclass(frozen=True)
+class LipschitzEstimate:
+    """γ per node (N,), the largest virtual-control norm |v| (scaled), and the sample count."""
+
+    gamma: np.ndarray
+    residual_max: float
+    samples: int
+
+
+def unit_ball_samples(rng: np.random.Generator, count: int, n: int,
+                      surface_fraction: float = 0.8) -> np.ndarray:
+    """Points of the unit ball: a fraction on the sphere, the rest uniform inside. (count, n)."""
+    s = rng.standard_normal((count, n))
+    s /= np.linalg.norm(s, axis=1, keepdims=True)
+    inside = rng.random(count) >= surface_fraction
+    s[inside] *= rng.random(int(inside.sum()))[:, None] ** (1.0 / n)
+    return s
+
+
+def interpolate_nodes(t_nodes: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Linear interpolation of node matrices (the convex combination of §3.5.2)."""
+    k = np.clip(np.searchsorted(t_nodes, t, side="right") - 1, 0, len(t_nodes) - 2)
+    lam = (t - t_nodes[k]) / (t_nodes[k + 1] - t_nodes[k])
+    lam = lam.reshape(lam.shape + (1,) * (values.ndim - 1))
+    return (1 - lam) * values[k] + lam * values[k + 1]
+
+
+def gamma_star(r_hat: np.ndarray, z_hat: np.ndarray, ch: ChannelMatrices,
+               L: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form Γ*(η) of the regularised inner problem (3.73).
+
+    Parameters
+    ----------
+    r_hat : (M, 13) scaled remainder;  z_hat : (M, 13 + nu) scaled [η; ξ]
+    ch : channel factors;  L : channel input factor for the active inputs (default ``ch.L``)
+
+    Returns
+    -------
+    gamma : (M,) ||E'⁺ r|| / ||L z||;  v : (M,) virtual-control norms ||r - E' E'⁺ r||
+    """
+    L = ch.L if L is None else L
+    pinv = np.linalg.pinv(ch.E_c)
+    p = r_hat @ pinv.T
+    v = np.linalg.norm(r_hat - p @ ch.E_c.T, axis=1)
+    qn = np.linalg.norm(z_hat @ L.T, axis=1)
+    return np.linalg.norm(p, axis=1) / np.maximum(qn, 1e-300), v
+
+
+def sample_times(t_nodes: np.ndarray, per_node: int, rng: np.random.Generator) -> np.ndarray:
+    """Sample times around every node: uniform on [t_i - h_{i-1}/2, t_i + h_i/2] ∩ [t_1, t_N],
+    the node time itself first. Shape (N, per_node)."""
+    N = len(t_nodes)
+    h = np.diff(t_nodes)
+    lo = t_nodes - np.concatenate([[0.0], h / 2])
+    hi = t_nodes + np.concatenate([h / 2, [0.0]])
+    ts = lo[:, None] + (hi - lo)[:, None] * rng.random((N, per_node))
+    ts[:, 0] = t_nodes
+    return ts
+
+
+def estimate_gamma(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
+                   A_nodes: np.ndarray, B_nodes: np.ndarray, scaling: Scaling,
+                   ch: ChannelMatrices, p: ModelParams, samples_per_node: int,
+                   rng: np.random.Generator, input_mask: np.ndarray | None = None,
+                   chunk: int = 20000) -> LipschitzEstimate:
+    """γ_i = max over the samples of node i of Γ*(η_s), eq. (3.72).
+
+    Parameters
+    ----------
+    ref : dense reference;  Q_hat, Y_hat : (N, 13, 13), (N, nu, 13) scaled funnel to sample
+    A_nodes, B_nodes : physical node Jacobians (N, 13, 13), (N, 13, 6)
+    scaling : state/input scaling;  ch : channels;  p : model parameters
+    samples_per_node : N_s;  rng : seeded generator
+    input_mask : (6,) bool, the inputs the funnel controls (default all)
+
+    Returns
+    -------
+    LipschitzEstimate
+    """
+    t_nodes = ref.t_nodes
+    N, n = Q_hat.shape[0], Q_hat.shape[1]
+    mask = np.ones(6, bool) if input_mask is None else np.asarray(input_mask, bool)
+    su = scaling.su[mask]
+    ts = sample_times(t_nodes, samples_per_node, rng).ravel()
+    node_of = np.repeat(np.arange(N), samples_per_node)
+    s = unit_ball_samples(rng, len(ts), n)
+    gam = np.zeros(N)
+    vmax = 0.0
+    L = np.hstack([ch.L_x, ch.L_u[:, mask]])
+    for a in range(0, len(ts), chunk):
+        sl = slice(a, a + chunk)
+        tt = ts[sl]
+        Qt = interpolate_nodes(t_nodes, Q_hat, tt)
+        Yt = interpolate_nodes(t_nodes, Y_hat, tt)
+        chol = np.linalg.cholesky(Qt + 1e-12 * np.eye(n))
+        eta_h = np.einsum("mij,mj->mi", chol, s[sl])
+        xi_h = np.einsum("mij,mj->mi", Yt, np.linalg.solve(Qt, eta_h[..., None])[..., 0])
+        eta = eta_h * scaling.sx
+        xi = np.zeros((len(tt), 6))
+        xi[:, mask] = xi_h * su
+        xr, ur = ref.x(tt), ref.u(tt)
+        At = interpolate_nodes(t_nodes, A_nodes, tt)
+        Bt = interpolate_nodes(t_nodes, B_nodes, tt)
+        r = (dynamics(xr + eta, ur + xi, p) - dynamics(xr, ur, p)
+             - np.einsum("mij,mj->mi", At, eta) - np.einsum("mij,mj->mi", Bt, xi))
+        g, v = gamma_star(r / scaling.sx, np.hstack([eta_h, xi_h]), ch, L)
+        np.maximum.at(gam, node_of[sl], g)
+        vmax = max(vmax, float(v.max()))
+    return LipschitzEstimate(gamma=gam, residual_max=vmax, samples=len(ts))

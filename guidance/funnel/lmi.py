@@ -1,0 +1,464 @@
+"""The funnel SDP (3.77) with its variants (3.82), (3.86), assembled once as conic data.
+
+In scaled units (see :mod:`guidance.funnel.scaling`) Q̂_i, Ŷ_i are node values, Q(t), Y(t) are
+linear between nodes and ν_j = 1/λ is constant on interval j. After the Schur complement of the
+-νI block belonging to E, the invariance DLMI (3.75) on interval j = [t_i, t_k] reads
+
+    [ F(t) - Q̇_j + ν_j E'E'ᵀ + c_w    γ(t) G(t)ᵀ ]
+    [ γ(t) G(t)                     -ν_j I      ]  ⪯ 0,        G = L_x Q + L_u Y,
+
+with F = QAᵀ + AQ + BY + YᵀBᵀ + α Q (3.55), E', L the compressed channel factors. It is
+equivalent to the (13 + n_p + n_q)-row form of (3.75) and has 13 + rank L rows. With Q, A, B
+interpolated linearly the matrix is Σ σ_a σ_b L_ab, so each interval gets its two node LMIs
+L_ii, L_kk and the cross term L_ik + L_ki (3.77). The robust condition (3.86) is the same matrix
+with α replaced by α + λ_w and c_w = F_w F_wᵀ / λ_w (Schur complement of its -λ_w I block,
+disturbance input F_w, G_w = 0 for additive disturbances); otherwise c_w = 0.
+
+Feasibility: Q̂_i ⪯ Q̂_bound,i and [Q̂_i Ŷ_iᵀ; Ŷ_i R̂_max,i] ⪰ 0 (3.63)-(3.64). Objective:
+max log det Q̂_1 (3.77), or -w_Q0 log det Q̂_1 + Σ_{i≥2} w_Q λ_i with Q̂_i ⪯ λ_i I (3.82).
+log det uses [Q̂_1 Z; Zᵀ diag Z] ⪰ 0 (Z lower triangular) and exponential cones t_k ≤ log Z_kk.
+
+Every LMI is imposed with margin ε (⪯ -ε I, ⪰ ε I) so that a solution passes an independent
+eigenvalue check despite solver residuals. The conic data are built once per reference; γ
+enters only as a column scaling of the G blocks and the bound Q̂_bound only in the constants, so
+a new γ-iteration costs a sparse update, not a rebuild.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+from guidance.funnel.channels import ChannelMatrices
+
+
+class FunnelInfeasible(RuntimeError):
+    """The solver proved the funnel SDP infeasible (e.g. robust variant at large disturbances)."""
+
+
+class FunnelSolveFailed(RuntimeError):
+    """The solver stopped without a usable solution (numerical error, iteration limit)."""
+
+
+# ----------------------------------------------------------------------------- vectorisation
+
+
+def svec_indices(s: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row, column and weight of Clarabel's PSD-triangle vectorisation of an s×s matrix.
+
+    The upper triangle is stacked column by column, off-diagonal entries scaled by √2.
+    """
+    ii, jj = [], []
+    for j in range(s):
+        for i in range(j + 1):
+            ii.append(i)
+            jj.append(j)
+    ii, jj = np.array(ii), np.array(jj)
+    w = np.where(ii == jj, 1.0, np.sqrt(2.0))
+    return ii, jj, w
+
+
+def svec(M: np.ndarray) -> np.ndarray:
+    """Scaled upper-triangle vectorisation (..., s, s) -> (..., s(s+1)/2)."""
+    ii, jj, w = svec_indices(M.shape[-1])
+    return M[..., ii, jj] * w
+
+
+def smat(v: np.ndarray, s: int) -> np.ndarray:
+    """Inverse of :func:`svec`."""
+    ii, jj, w = svec_indices(s)
+    M = np.zeros(v.shape[:-1] + (s, s))
+    M[..., ii, jj] = v / w
+    M[..., jj, ii] = v / w
+    return M
+
+
+def sym_basis(n: int) -> np.ndarray:
+    """Basis of symmetric n×n matrices, one per upper-triangle entry (i ≤ j), (n(n+1)/2, n, n)."""
+    ii, jj, _ = svec_indices(n)
+    B = np.zeros((len(ii), n, n))
+    k = np.arange(len(ii))
+    B[k, ii, jj] = 1.0
+    B[k, jj, ii] = 1.0
+    return B
+
+
+def sym_from_entries(v: np.ndarray, n: int) -> np.ndarray:
+    """Symmetric matrices from their upper-triangle entries in :func:`svec_indices` order."""
+    ii, jj, _ = svec_indices(n)
+    M = np.zeros(v.shape[:-1] + (n, n))
+    M[..., ii, jj] = v
+    M[..., jj, ii] = v
+    return M
+
+
+# ----------------------------------------------------------------------------- data
+
+
+@dataclass(frozen=True)
+class SDPSolution:
+    """One solve of the funnel SDP, in scaled units.
+
+    Attributes
+    ----------
+    Q : (N, 13, 13), Y : (N, nu, 13), nu : (N-1,) ν per interval, lam : (N-1,) λ^Q or None
+    status : solver status string;  iterations : solver iterations;  solve_time_s : wall time
+    objective : primal objective;  solver : solver name
+    """
+
+    Q: np.ndarray
+    Y: np.ndarray
+    nu: np.ndarray
+    lam: np.ndarray | None
+    status: str
+    iterations: int
+    solve_time_s: float
+    objective: float
+    solver: str
+
+
+class _Builder:
+    """Collects (row, col, val) triplets and constants of conic blocks."""
+
+    def __init__(self) -> None:
+        self.rows: list[np.ndarray] = []
+        self.cols: list[np.ndarray] = []
+        self.vals: list[np.ndarray] = []
+        self.b: list[np.ndarray] = []
+        self.m = 0
+
+    def block(self, size: int, const: np.ndarray) -> int:
+        """Reserve ``size`` rows with constant ``const``; returns the first row."""
+        start = self.m
+        self.b.append(np.asarray(const, float).reshape(size))
+        self.m += size
+        return start
+
+    def terms(self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> None:
+        """Add A entries (broadcast together, zeros dropped)."""
+        rows, cols, vals = np.broadcast_arrays(rows, cols, vals)
+        keep = vals != 0.0
+        self.rows.append(rows[keep].ravel())
+        self.cols.append(cols[keep].ravel())
+        self.vals.append(vals[keep].ravel())
+
+    def matrix(self, n: int) -> sp.csc_matrix:
+        if not self.rows:
+            return sp.csc_matrix((self.m, n))
+        return sp.csc_matrix(
+            (np.concatenate(self.vals), (np.concatenate(self.rows), np.concatenate(self.cols))),
+            shape=(self.m, n),
+        )
+
+
+class FunnelSDP:
+    """The SDP (3.77) / (3.82) / (3.86) for one reference, built once, solved many times.
+
+    Parameters
+    ----------
+    t : (N,) node times
+    A, B : (N, 13, 13), (N, 13, nu) scaled Jacobians at the nodes
+    R_max : (N, nu, nu) scaled input bounds
+    channels : compressed channel factors (E_c, L restricted to the active inputs)
+    alpha : decay rate
+    objective : ``"original"`` (3.77) or ``"balanced"`` (3.82)
+    w_q0, w_q : weights of (3.82)
+    disturbance : (13, n_w) scaled disturbance input F_w for the robust condition (3.86), or None
+    lambda_w : λ_w of (3.86)
+    margin : strictness margin ε of every LMI
+    """
+
+    def __init__(self, t, A, B, R_max, channels: ChannelMatrices, alpha: float,
+                 objective: str = "original", w_q0: float = 1.0, w_q: float = 15.0,
+                 disturbance: np.ndarray | None = None, lambda_w: float = 0.01,
+                 margin: float = 1e-6, L_u: np.ndarray | None = None,
+                 with_channels: bool = True):
+        t = np.asarray(t, float)
+        self.t = t
+        self.N = N = len(t)
+        self.n = n = A.shape[-1]
+        self.m_u = mu = B.shape[-1]
+        self.objective = objective
+        self.margin = margin
+        E_c = channels.E_c
+        L_x = channels.L_x
+        L_u = channels.L_u if L_u is None else L_u
+        if not with_channels:  # γ = 0: the channel blocks vanish (ν → 0), LMIs are 13×13
+            E_c = np.zeros((n, 0))
+            L_x = np.zeros((0, n))
+            L_u = np.zeros((0, mu))
+        self.with_channels = with_channels
+        self.r = r = L_x.shape[0]
+        s = n + r
+        self.s = s
+        dt = np.diff(t)
+        alpha_eff = alpha + (lambda_w if disturbance is not None else 0.0)
+        c_w = (disturbance @ disturbance.T / lambda_w) if disturbance is not None else np.zeros((n, n))
+        self.robust = disturbance is not None
+
+        # ---- variables
+        nq, ny = n * (n + 1) // 2, mu * n
+        per = nq + ny
+        self.q_idx = np.arange(N)[:, None] * per + np.arange(nq)[None, :]
+        self.y_idx = np.arange(N)[:, None] * per + nq + np.arange(ny)[None, :]
+        nv = N * per
+        self.nu_idx = nv + np.arange(N - 1) if with_channels else np.zeros(0, int)
+        nv += len(self.nu_idx)
+        self.z_idx = nv + np.arange(nq)  # lower-triangular Z of log det, (i >= j) entries
+        nv += nq
+        self.t_idx = nv + np.arange(n)
+        nv += n
+        if objective == "balanced":
+            self.lam_idx = nv + np.arange(N - 1)
+            nv += N - 1
+        else:
+            self.lam_idx = None
+        self.nvar = nv
+
+        QB = sym_basis(n)  # (nq, n, n)
+        YB = np.zeros((ny, mu, n))
+        YB[np.arange(ny), np.arange(ny) // n, np.arange(ny) % n] = 1.0
+        T = s * (s + 1) // 2
+        ii, jj, w = svec_indices(s)
+
+        def full(tl=None, bl=None, br=None):
+            """Assemble (..., s, s) symmetric matrices from blocks."""
+            shape = next(x for x in (tl, bl, br) if x is not None).shape[:-2]
+            M = np.zeros(shape + (s, s))
+            if tl is not None:
+                M[..., :n, :n] = tl
+            if bl is not None:
+                M[..., n:, :n] = bl
+                M[..., :n, n:] = np.swapaxes(bl, -1, -2)
+            if br is not None:
+                M[..., n:, n:] = br
+            return M
+
+        def sv(M):
+            return M[..., ii, jj] * w
+
+        bs = _Builder()
+        gb = _Builder()  # the γ-scaled G blocks (same rows)
+
+        # TL contributions, vectorised over nodes
+        def tl_q(Ax):  # (J, nq, n, n): QB Axᵀ + Ax QB + α QB
+            return (np.einsum("kab,jcb->jkac", QB, Ax) + np.einsum("jab,kbc->jkac", Ax, QB)
+                    + alpha_eff * QB[None])
+
+        def tl_y(Bx):  # (J, ny, n, n): Bx YB + YBᵀ Bxᵀ
+            BY = np.einsum("jab,kbc->jkac", Bx, YB)
+            return BY + np.swapaxes(BY, -1, -2)
+
+        g_q = sv(full(bl=np.einsum("ra,kab->krb", L_x, QB)))  # (nq, T)
+        g_y = sv(full(bl=np.einsum("ra,kab->krb", L_u, YB)))  # (ny, T)
+        ee = E_c @ E_c.T
+        nu_col = sv(full(tl=ee, br=-np.eye(r)))  # (T,)
+        qdot = sv(full(tl=QB))  # (nq, T) per unit coefficient
+        eye_s = np.eye(s)
+        J = N - 1
+        il, ik = np.arange(J), np.arange(1, N)
+        Ai, Ak, Bi, Bk = A[il], A[ik], B[il], B[ik]
+        inv_dt = (1.0 / dt)[:, None, None]
+        tlq_i, tlq_k = sv(full(tl=tl_q(Ai))), sv(full(tl=tl_q(Ak)))  # (J, nq, T)
+        tly_i, tly_k = sv(full(tl=tl_y(Bi))), sv(full(tl=tl_y(Bk)))
+        rows_T = np.arange(T)
+        self.lmi_rows = []  # (start row, kind, interval) for the certificate
+        for kind in ("node_i", "node_k", "cross"):
+            factor = 2.0 if kind == "cross" else 1.0
+            const = sv(-(factor * full(tl=c_w, br=np.zeros((r, r)))) - margin * eye_s)
+            starts = np.array([bs.block(T, const) for _ in range(J)])
+            gb.m = bs.m
+            R = starts[:, None, None] + rows_T[None, None, :]  # (J, 1, T)
+            if kind == "node_i":
+                cq_i, cq_k = tlq_i + qdot[None] * inv_dt, -qdot[None] * inv_dt
+                cy_i, cy_k = tly_i, None
+                g_i, g_k = True, False
+            elif kind == "node_k":
+                cq_i, cq_k = qdot[None] * inv_dt, tlq_k - qdot[None] * inv_dt
+                cy_i, cy_k = None, tly_k
+                g_i, g_k = False, True
+            else:
+                cq_i = tlq_k + 2.0 * qdot[None] * inv_dt
+                cq_k = tlq_i - 2.0 * qdot[None] * inv_dt
+                cy_i, cy_k = tly_k, tly_i
+                g_i = g_k = True
+            # s = b - A z with s = svec(-L(z) - εI): A = +svec(L_k)
+            bs.terms(R, self.q_idx[il][:, :, None], cq_i)
+            bs.terms(R, self.q_idx[ik][:, :, None], cq_k)
+            if cy_i is not None:
+                bs.terms(R, self.y_idx[il][:, :, None], cy_i)
+            if cy_k is not None:
+                bs.terms(R, self.y_idx[ik][:, :, None], cy_k)
+            if with_channels:
+                bs.terms(R[:, 0, :], self.nu_idx[:, None], factor * nu_col[None, :])
+            for flag, nodes in ((g_i, il), (g_k, ik)):
+                if flag and with_channels:
+                    gb.terms(R, self.q_idx[nodes][:, :, None], g_q[None])
+                    gb.terms(R, self.y_idx[nodes][:, :, None], g_y[None])
+            self.lmi_rows.extend((int(st), kind, j) for j, st in enumerate(starts))
+        self.n_lmi_rows = bs.m
+        # ---- Q_i ⪯ Q_bound,i : s = svec(Q_bound - Q)
+        Tq = n * (n + 1) // 2
+        self.qbound_start = bs.m
+        for i in range(N):
+            st = bs.block(Tq, np.zeros(Tq))
+            bs.terms(st + np.arange(Tq)[None, :], self.q_idx[i][:, None], svec(QB))
+        # ---- [Q Yᵀ; Y R] ⪰ εI
+        su = n + mu
+        Tu = su * (su + 1) // 2
+        QBf = np.zeros((nq, su, su))
+        QBf[:, :n, :n] = QB
+        YBf = np.zeros((ny, su, su))
+        YBf[:, n:, :n] = YB
+        YBf[:, :n, n:] = np.swapaxes(YB, -1, -2)
+        for i in range(N):
+            M0 = np.zeros((su, su))
+            M0[n:, n:] = R_max[i]
+            st = bs.block(Tu, svec(M0))
+            bs.terms(st + np.arange(Tu)[None, :], self.q_idx[i][:, None], -svec(QBf))
+            bs.terms(st + np.arange(Tu)[None, :], self.y_idx[i][:, None], -svec(YBf))
+        # ---- log det Q_1: [Q1 Z; Zᵀ diag Z] ⪰ 0
+        s2 = 2 * n
+        T2 = s2 * (s2 + 1) // 2
+        st = bs.block(T2, np.zeros(T2))
+        QB2 = np.zeros((nq, s2, s2))
+        QB2[:, :n, :n] = QB
+        bs.terms(st + np.arange(T2)[None, :], self.q_idx[0][:, None], -svec(QB2))
+        zi, zj, _ = svec_indices(n)  # (zi <= zj): use Z[zj, zi] lower-triangular entry
+        ZB = np.zeros((nq, s2, s2))
+        k = np.arange(nq)
+        ZB[k, zj, n + zi] = 1.0  # Z block (top-right) lower triangular: row zj >= col zi
+        ZB[k, n + zi, zj] = 1.0
+        diag = zi == zj
+        ZB[k[diag], n + zi[diag], n + zi[diag]] = 1.0
+        bs.terms(st + np.arange(T2)[None, :], self.z_idx[:, None], -svec(ZB))
+        self.z_diag = self.z_idx[diag]
+        # ---- balanced: λ_i I - Q_i ⪰ 0, i = 2..N
+        if self.lam_idx is not None:
+            for i in range(1, N):
+                st = bs.block(Tq, np.zeros(Tq))
+                bs.terms(st + np.arange(Tq)[None, :], self.q_idx[i][:, None], svec(QB))
+                bs.terms(st + np.arange(Tq), self.lam_idx[i - 1], -svec(np.eye(n)))
+        self.n_psd_rows = bs.m
+        # ---- exponential cones (t_k, 1, Z_kk)
+        for kk in range(n):
+            st = bs.block(3, np.array([0.0, 1.0, 0.0]))
+            bs.terms(np.array([st, st + 2]), np.array([self.t_idx[kk], self.z_diag[kk]]),
+                     np.array([-1.0, -1.0]))
+        self.m = bs.m
+        gb.m = bs.m
+        self.A_static = bs.matrix(self.nvar)
+        self.A_gamma = gb.matrix(self.nvar)
+        self.b0 = np.concatenate(bs.b)
+        self.q = np.zeros(self.nvar)
+        self.q[self.t_idx] = -w_q0
+        if self.lam_idx is not None:
+            self.q[self.lam_idx] = w_q
+        cones = [clarabel.PSDTriangleConeT(s)] * (3 * J)
+        cones += [clarabel.PSDTriangleConeT(n)] * N + [clarabel.PSDTriangleConeT(su)] * N
+        cones += [clarabel.PSDTriangleConeT(s2)]
+        if self.lam_idx is not None:
+            cones += [clarabel.PSDTriangleConeT(n)] * (N - 1)
+        cones += [clarabel.ExponentialConeT()] * n
+        self.cones = cones
+        self.psd_sizes = [s] * (3 * J) + [n] * N + [su] * N + [s2] + (
+            [n] * (N - 1) if self.lam_idx is not None else [])
+        self.Tq = Tq
+        self.direct_method = "faer"
+        self.chordal = False
+
+    # ------------------------------------------------------------------ data for one solve
+
+    def data(self, gamma: np.ndarray, q_bound: np.ndarray) -> tuple[sp.csc_matrix, np.ndarray]:
+        """Conic data (A, b) for node Lipschitz constants ``gamma`` (N,) and bounds Q̂_bound."""
+        col_gamma = np.zeros(self.nvar)
+        col_gamma[self.q_idx] = np.asarray(gamma, float)[:, None]
+        col_gamma[self.y_idx] = np.asarray(gamma, float)[:, None]
+        A = (self.A_static + self.A_gamma @ sp.diags(col_gamma)).tocsc()
+        b = self.b0.copy()
+        st = self.qbound_start
+        b[st: st + self.N * self.Tq] = svec(q_bound).ravel()
+        return A, b
+
+    @property
+    def size(self) -> dict:
+        """Problem size: variables, cone rows, number of invariance LMIs and their order."""
+        return {"variables": self.nvar, "rows": self.m, "lmis": 3 * (self.N - 1),
+                "lmi_size": self.s}
+
+    def solve(self, gamma: np.ndarray, q_bound: np.ndarray, solver: str = "clarabel",
+              tol: float = 1e-8, max_iter: int = 200, verbose: bool = False) -> SDPSolution:
+        """Solve for (Q̂, Ŷ, ν) with the given γ and bounds.
+
+        Raises
+        ------
+        FunnelInfeasible
+            The solver certified infeasibility.
+        FunnelSolveFailed
+            No usable solution.
+        """
+        A, b = self.data(gamma, q_bound)
+        P = sp.csc_matrix((self.nvar, self.nvar))
+        t0 = time.perf_counter()
+        if solver == "clarabel":
+            st = clarabel.DefaultSettings()
+            st.verbose = verbose
+            st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = tol
+            st.max_iter = max_iter
+            st.direct_solve_method = self.direct_method
+            st.chordal_decomposition_enable = self.chordal
+            sol = clarabel.DefaultSolver(P, self.q, A, b, self.cones, st).solve()
+            status = str(sol.status)
+            if status in ("NumericalError", "InsufficientProgress"):
+                # retry once with the sequential LDL and stronger regularisation
+                st.direct_solve_method = "qdldl"
+                st.static_regularization_constant = 1e-7
+                sol = clarabel.DefaultSolver(P, self.q, A, b, self.cones, st).solve()
+                status = str(sol.status)
+            z = np.asarray(sol.x)
+            iters, obj = int(sol.iterations), float(sol.obj_val)
+        elif solver == "scs":
+            z, status, iters, obj = self._solve_scs(A, b, tol, verbose)
+        else:
+            raise ValueError(f"unknown solver {solver!r}")
+        elapsed = time.perf_counter() - t0
+        if "Infeasible" in status or status in ("infeasible", "infeasible_inaccurate"):
+            raise FunnelInfeasible(f"{solver}: {status}")
+        if not (status in ("Solved", "AlmostSolved") or status.startswith("solved")):
+            raise FunnelSolveFailed(f"{solver}: {status} after {iters} iterations")
+        return self._unpack(z, status, iters, elapsed, obj, solver)
+
+    def _unpack(self, z, status, iters, elapsed, obj, solver) -> SDPSolution:
+        n, mu = self.n, self.m_u
+        Q = sym_from_entries(z[self.q_idx], n)
+        Y = z[self.y_idx].reshape(self.N, mu, n)
+        lam = z[self.lam_idx] if self.lam_idx is not None else None
+        nu = z[self.nu_idx] if self.with_channels else np.zeros(self.N - 1)
+        return SDPSolution(Q=Q, Y=Y, nu=nu, lam=lam, status=status,
+                           iterations=iters, solve_time_s=elapsed, objective=obj, solver=solver)
+
+    def _solve_scs(self, A, b, tol, verbose):
+        """SCS: same data with each PSD block permuted to SCS's lower-triangle order."""
+        import scs
+
+        perm = []
+        row = 0
+        for size in self.psd_sizes:
+            ii, jj, _ = svec_indices(size)
+            # SCS: lower triangle column-major; entry (i, j), i >= j  <->  our (j, i)
+            pos = {(a, c): k for k, (a, c) in enumerate(zip(ii, jj))}
+            order = [pos[(j, i)] for j in range(size) for i in range(j, size)]
+            perm.extend(row + np.array(order))
+            row += size * (size + 1) // 2
+        perm.extend(range(row, self.m))
+        perm = np.array(perm)
+        data = {"A": A[perm].tocsc(), "b": b[perm], "c": self.q}
+        cone = {"s": self.psd_sizes, "ep": self.n}
+        solver = scs.SCS(data, cone, eps_abs=tol, eps_rel=tol, verbose=verbose, max_iters=20000)
+        out = solver.solve()
+        info = out["info"]
+        return out["x"], info["status"], int(info["iter"]), float(info["pobj"])

@@ -1,0 +1,120 @@
+"""Settings of the funnel synthesis (thesis §3.5 and §4.2): the ``[funnel]`` scenario table.
+
+Defaults are the thesis values: α = 0.05, κ_tol = 0.5, h = 15, ζ_min = 0.6, N_s = 100 samples per
+node, w_Q = 15 (balanced objective (3.82)), λ_w = 0.01 (robust condition (3.86)), and the
+deviation bounds of eq. (4.3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+Vec3 = tuple[float, float, float]
+
+#: Accepted values of :attr:`FunnelSettings.variant`.
+VARIANTS = ("original", "balanced", "robust")
+#: Accepted values of :attr:`FunnelSettings.inner_solver`.
+SOLVERS = ("clarabel", "scs")
+
+
+@dataclass(frozen=True)
+class FunnelSettings:
+    """Parameters of Algorithm 1 and of the feasible sets (4.2)-(4.3).
+
+    Attributes
+    ----------
+    variant : str
+        ``"original"`` objective (3.65)/(3.77); ``"balanced"`` objective (3.82);
+        ``"robust"``: the γ-iteration of the original problem, then one solve with the robust
+        invariance condition (3.86) for the scenario's disturbance bounds (thesis §4.2.3).
+    alpha : float
+        Decay rate α of eq. (3.43).
+    kappa_tol : float
+        Fill-ratio tolerance κ_tol of Algorithm 1, eq. (3.79).
+    width : float
+        Width parameter h of the contraction factor (3.80).
+    zeta_min : float
+        Minimum contraction factor ζ_min of (3.80).
+    samples_per_node : int
+        N_s of the spatio-temporal sampling (3.72), per node.
+    max_iterations : int
+        i_max of Algorithm 1.
+    w_q0, w_q : float
+        Weights of the balanced objective (3.82).
+    lambda_w : float
+        λ_w of the robust condition (3.86).
+    w_vc : float
+        Virtual-control weight w_vc of the regularised inner problem (3.73).
+    lmi_margin : float
+        Strictness margin: every LMI is imposed as ≤ -margin·I in scaled units, so the
+        certificate check (≥ -1e-7 after rescaling) passes with the solver's residuals.
+    certificate_tol : float
+        Required minimum of the rescaled extreme eigenvalue of every LMI (task: 1e-7).
+    inner_solver : str
+        Solver of the inner γ-iterations: ``"clarabel"`` (accurate) or ``"scs"`` (cheap). The
+        final funnel is always solved by Clarabel and passed through the certificate check.
+    dx_* : float
+        Deviation bounds δx_ub of eq. (4.3) (mass kg, position m, velocity m/s, Euler deg,
+        ω deg/s); ``dxf_*`` the tighter terminal bounds δx_ub,f; ``du_*`` the input deviation
+        bounds δu_ub (N, N m).
+    position_lower, position_upper : Vec3
+        Position box of x_lb, x_ub in eq. (4.3), m.
+    """
+
+    variant: str = "original"
+    alpha: float = 0.05
+    kappa_tol: float = 0.5
+    width: float = 15.0
+    zeta_min: float = 0.6
+    samples_per_node: int = 100
+    max_iterations: int = 10
+    w_q0: float = 1.0
+    w_q: float = 15.0
+    lambda_w: float = 0.01
+    w_vc: float = 1.0e6
+    lmi_margin: float = 1.0e-7
+    certificate_tol: float = 1.0e-7
+    inner_solver: str = "clarabel"
+    dx_mass: float = 5000.0
+    dx_position: float = 100.0
+    dx_velocity: float = 10.0
+    dx_euler_deg: float = 15.0
+    dx_omega_deg: float = 30.0
+    dxf_mass: float = 500.0
+    dxf_position: float = 1.0
+    dxf_velocity: float = 0.5
+    dxf_euler_deg: float = 3.0
+    dxf_omega_deg: float = 1.0
+    du_force: float = 5.0e4
+    du_torque: float = 1.0e3
+    position_lower: Vec3 = (-300.0, -300.0, 0.0)
+    position_upper: Vec3 = (300.0, 300.0, 500.0)
+
+
+#: Range checks of the ``[funnel]`` scenario keys: key → (lower, upper, strict-lower).
+RANGES: dict[str, tuple[float | None, float | None, bool]] = {
+    "funnel.alpha": (0.0, None, True),
+    "funnel.kappa_tol": (0.0, 1.0, True),
+    "funnel.width": (0.0, None, True),
+    "funnel.zeta_min": (0.0, 1.0, True),
+    "funnel.samples_per_node": (1, 1_000_000, False),
+    "funnel.max_iterations": (1, 1000, False),
+    "funnel.w_q0": (0.0, None, True),
+    "funnel.w_q": (0.0, None, False),
+    "funnel.lambda_w": (0.0, None, True),
+    "funnel.w_vc": (0.0, None, True),
+    "funnel.lmi_margin": (0.0, 1.0, False),
+    "funnel.certificate_tol": (0.0, 1.0, False),
+    "funnel.dx_mass": (0.0, None, True),
+    "funnel.dx_position": (0.0, None, True),
+    "funnel.dx_velocity": (0.0, None, True),
+    "funnel.dx_euler_deg": (0.0, 180.0, True),
+    "funnel.dx_omega_deg": (0.0, None, True),
+    "funnel.dxf_mass": (0.0, None, True),
+    "funnel.dxf_position": (0.0, None, True),
+    "funnel.dxf_velocity": (0.0, None, True),
+    "funnel.dxf_euler_deg": (0.0, 180.0, True),
+    "funnel.dxf_omega_deg": (0.0, None, True),
+    "funnel.du_force": (0.0, None, True),
+    "funnel.du_torque": (0.0, None, True),
+}

@@ -1,0 +1,303 @@
+"""The γ-iteration, thesis Algorithm 1, with the balanced (3.82) and robust (3.86) variants.
+
+1. Q_max, R_max at every node (3.59), (3.62); scaling from them.
+2. γ = 0: solve (3.77) → Q_0, Y_0, which gives the first gain K_0 = Y_0 Q_0⁻¹.
+3. Iterate: γ by sampling (3.72)-(3.73) over the region ε(Q_max,i) with the latest gain; solve
+   (3.77) with Q ⪯ Q_max,i (so the funnel stays where γ was estimated); fill ratio κ at t_0
+   (3.79); stop when κ ≥ κ_tol, else contract the region by ζ (3.80).
+   Deviation from Algorithm 1: the region starts at the feasible ellipsoids Q_max,1 = Q_max, not
+   at Q_0. Q_0 maximises the entry alone, so its LMIs are active along the whole trajectory and
+   {Q ⪯ Q_0} leaves no room once γ > 0 (the solver stalls on a nearly infeasible problem).
+4. Robust variant (thesis §4.2.3): one more solve with the invariance condition (3.86), the
+   γ of the converged iteration and the scenario's disturbance bounds.
+5. Certificate: every LMI re-assembled and checked (:mod:`guidance.funnel.certificate`), and γ
+   re-estimated on the final funnel with the final K (a posteriori ratio reported).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from guidance.dynamics import jacobians
+from guidance.funnel.certificate import Certificate, check_certificate, lmi_matrices
+from guidance.funnel.channels import ChannelMatrices, channel_matrices
+from guidance.funnel.feasible import feasible_ellipsoids
+from guidance.funnel.lipschitz import estimate_gamma
+from guidance.funnel.lmi import FunnelInfeasible, FunnelSDP, SDPSolution
+from guidance.funnel.reference import dense_reference
+from guidance.funnel.scaling import Scaling, scaling_from_bounds
+from guidance.funnel.settings import FunnelSettings
+from guidance.params import Constraints, Environment, Vehicle, model_params
+
+
+@dataclass(frozen=True)
+class FunnelIteration:
+    """One row of the iteration table printed by ``pdgsim plan --funnel``."""
+
+    iteration: int
+    solver: str
+    variables: int
+    rows: int
+    lmis: int
+    lmi_size: int
+    solver_iterations: int
+    solve_time_s: float
+    gamma_time_s: float
+    gamma_max: float
+    kappa: float
+    entry_projection: np.ndarray  # (13,) physical half-widths at t_0
+    status: str
+
+
+@dataclass(frozen=True)
+class FunnelResult:
+    """A synthesised funnel in physical units (DESIGN.md plan-file fields) and its diagnostics.
+
+    Attributes
+    ----------
+    Q : (N, 13, 13), Y : (N, 6, 13), K : (N, 6, 13) with K_i = Y_i Q_i⁻¹
+    alpha : decay rate;  gamma : (N,) Lipschitz constants used in the final solve
+    Q_max, R_max : feasible ellipsoids (3.59), (3.62)
+    iterations : table rows;  converged : κ ≥ κ_tol reached
+    certificate : LMI check of the final solve;  gamma_posterior : (N,) γ re-estimated on the
+    final funnel with its K;  time_s : wall time of the whole synthesis
+    """
+
+    Q: np.ndarray
+    Y: np.ndarray
+    K: np.ndarray
+    alpha: float
+    gamma: np.ndarray
+    Q_max: np.ndarray
+    R_max: np.ndarray
+    iterations: list[FunnelIteration]
+    converged: bool
+    certificate: Certificate
+    gamma_posterior: np.ndarray
+    time_s: float
+    variant: str
+    timings: dict = field(default_factory=dict)
+
+    def entry_projection(self) -> np.ndarray:
+        """Half-widths sqrt(Q_ii) of the funnel entry ε_Q(t_0), physical units (eq. 4.4)."""
+        return np.sqrt(np.diag(self.Q[0]))
+
+
+def fill_ratio(Q: np.ndarray, Q_bound: np.ndarray) -> float:
+    """κ of eq. (3.79): min over axes of (proj_k ε_Q / proj_k ε_Qbound)^(1/2).
+
+    proj_k is the extent of the ellipsoid along axis k, sqrt(Q_kk) (the norm of row k of the
+    Cholesky factor), so κ = min_k (Q_kk / Q_bound,kk)^(1/4).
+    """
+    return float(np.min((np.diag(Q) / np.diag(Q_bound)) ** 0.25))
+
+
+def contraction(kappa: float, zeta_min: float, width: float) -> float:
+    """ζ of eq. (3.80)."""
+    return zeta_min + (1.0 - zeta_min) / (1.0 + math.exp(width * (0.5 - kappa)))
+
+
+def disturbance_input(bounds: np.ndarray, scaling: Scaling) -> np.ndarray:
+    """Scaled disturbance input F̂_w of (3.86) for per-component bounds |w_k| ≤ b_k.
+
+    w = √n_w diag(b) ŵ has ||ŵ||₂ ≤ 1 for every admissible w (n_w = number of nonzero bounds).
+    """
+    bounds = np.asarray(bounds, float)
+    rows = np.flatnonzero(bounds > 0)
+    Fw = np.zeros((len(bounds), len(rows)))
+    Fw[rows, np.arange(len(rows))] = bounds[rows] * math.sqrt(len(rows))
+    return Fw / scaling.sx[:, None]
+
+
+def _to_physical(sol: SDPSolution, scaling: Scaling, mask: np.ndarray):
+    Q = scaling.q_from_scaled(sol.Q)
+    Q = 0.5 * (Q + np.swapaxes(Q, -1, -2))
+    Y = np.zeros((Q.shape[0], 6, Q.shape[1]))
+    Y[:, mask] = sol.Y * scaling.su[mask][:, None] * scaling.sx[None, :]
+    K = np.linalg.solve(Q, np.swapaxes(Y, -1, -2)).swapaxes(-1, -2)  # Y Q⁻¹ (Q symmetric)
+    return Q, Y, K
+
+
+def synthesize_funnel(
+    t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
+    environment: Environment, constraints: Constraints, settings: FunnelSettings,
+    disturbance_bounds: np.ndarray | None = None, seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+) -> FunnelResult:
+    """Algorithm 1 on a reference trajectory.
+
+    Parameters
+    ----------
+    t : (N,) node times;  x_ref : (N, 13);  u_ref : (N, 6)
+    vehicle, environment, constraints : the scenario's tables
+    settings : FunnelSettings (variant, α, κ_tol, h, ζ_min, N_s, ...)
+    disturbance_bounds : (13,) per-component bounds for the robust variant
+    seed : seed of the sampling generator (``default_rng([seed, iteration])``)
+    progress : callable receiving progress lines (None: silent)
+
+    Returns
+    -------
+    FunnelResult
+
+    Raises
+    ------
+    FunnelInfeasible
+        The SDP is infeasible (robust variant at large disturbance bounds, or a reference
+        without room for a funnel).
+    FunnelSolveFailed
+        The solver failed numerically.
+    """
+    say = progress or (lambda _s: None)
+    t_start = time.perf_counter()
+    timings: dict = {}
+    t = np.asarray(t, float)
+    x_ref = np.asarray(x_ref, float)
+    u_ref = np.asarray(u_ref, float)
+    N = len(t)
+    p = model_params(vehicle, environment)
+    s = settings
+    if s.variant not in ("original", "balanced", "robust"):
+        raise ValueError(f"unknown funnel variant {s.variant!r}")
+
+    q_max, r_max = feasible_ellipsoids(x_ref, u_ref, vehicle, constraints, s)
+    mask = np.diag(r_max[0]) > 0
+    scaling = scaling_from_bounds(q_max, r_max)
+    scaling = Scaling(sx=scaling.sx, su=np.where(scaling.su > 0, scaling.su, 1.0))
+    A, B = jacobians(x_ref, u_ref, p)
+    Ah = scaling.a_to_scaled(A)
+    Bh = scaling.b_to_scaled(B)[:, :, mask]
+    Rh = scaling.r_to_scaled(r_max)[:, mask][:, :, mask]
+    Qmax_h = scaling.q_to_scaled(q_max)
+    ch: ChannelMatrices = channel_matrices()
+    L_u = ch.L_u[:, mask]
+    ref = dense_reference(t, x_ref, u_ref, p)
+    timings["setup_s"] = time.perf_counter() - t_start
+
+    objective = "balanced" if s.variant == "balanced" else "original"
+    tb = time.perf_counter()
+    sdp = FunnelSDP(t, Ah, Bh, Rh, ch, s.alpha, objective=objective, w_q0=s.w_q0, w_q=s.w_q,
+                    margin=s.lmi_margin, L_u=L_u)
+    timings["build_s"] = time.perf_counter() - tb
+    size = sdp.size
+    say(f"funnel: N = {N} nodes, {size['lmis']} invariance LMIs of {size['lmi_size']}x"
+        f"{size['lmi_size']}, {size['variables']} variables, {size['rows']} cone rows "
+        f"(built in {timings['build_s']:.2f} s)")
+
+    rows: list[FunnelIteration] = []
+
+    def record(it, sol, kappa, gamma, g_time, size=size):
+        Qp, _, _ = _to_physical(sol, scaling, mask)
+        proj = np.sqrt(np.diag(Qp[0]))
+        row = FunnelIteration(
+            iteration=it, solver=sol.solver, variables=size["variables"], rows=size["rows"],
+            lmis=size["lmis"], lmi_size=size["lmi_size"], solver_iterations=sol.iterations,
+            solve_time_s=sol.solve_time_s, gamma_time_s=g_time, gamma_max=float(np.max(gamma)),
+            kappa=kappa, entry_projection=proj, status=sol.status)
+        rows.append(row)
+        say(format_iteration(row))
+
+    inner = s.inner_solver
+    gamma = np.zeros(N)
+    say("funnel: iteration 0 (gamma = 0, channel-free LMIs) ...")
+    sdp0 = FunnelSDP(t, Ah, Bh, Rh, ch, s.alpha, objective=objective, w_q0=s.w_q0, w_q=s.w_q,
+                     margin=s.lmi_margin, L_u=L_u, with_channels=False)
+    sol = sdp0.solve(gamma, Qmax_h, solver=inner)
+    record(0, sol, fill_ratio(sol.Q[0], Qmax_h[0]), gamma, 0.0, sdp0.size)
+    # Sampling region (Q_max,i, Y_max,i): starts at the feasible ellipsoids with the γ = 0 gain.
+    Qb = Qmax_h.copy()
+    K_prev = np.linalg.solve(sol.Q, np.swapaxes(sol.Y, -1, -2)).swapaxes(-1, -2)
+    converged = False
+    last = sol
+    for it in range(1, s.max_iterations + 1):
+        say(f"funnel: iteration {it}: sampling gamma ({s.samples_per_node} samples x {N} nodes) ...")
+        tg = time.perf_counter()
+        est = estimate_gamma(ref, Qb, K_prev @ Qb, A, B, scaling, ch, p, s.samples_per_node,
+                             np.random.default_rng([seed, it]), input_mask=mask)
+        g_time = time.perf_counter() - tg
+        gamma = est.gamma
+        say(f"funnel: gamma per node {np.array2string(gamma, precision=3)}")
+        say(f"funnel: iteration {it}: gamma max {gamma.max():.4g} (|v| max {est.residual_max:.1e}),"
+            f" solving SDP ...")
+        sol = sdp.solve(gamma, Qb, solver=inner)
+        kappa = fill_ratio(sol.Q[0], Qb[0])
+        record(it, sol, kappa, gamma, g_time)
+        last = sol
+        K_prev = np.linalg.solve(sol.Q, np.swapaxes(sol.Y, -1, -2)).swapaxes(-1, -2)
+        if kappa >= s.kappa_tol:
+            converged = True
+            break
+        zeta = contraction(kappa, s.zeta_min, s.width)
+        say(f"funnel: kappa {kappa:.3f} < {s.kappa_tol}: contracting the region by zeta = {zeta:.3f}")
+        Qb = zeta * Qb
+
+    final = last
+    dist = None
+    if s.variant == "robust":
+        if disturbance_bounds is None:
+            raise ValueError("robust variant needs disturbance bounds")
+        dist = disturbance_input(disturbance_bounds, scaling)
+        say("funnel: robust solve with the disturbance bounds (3.86) ...")
+        tb = time.perf_counter()
+        rsdp = FunnelSDP(t, Ah, Bh, Rh, ch, s.alpha, objective="original", w_q0=s.w_q0,
+                         disturbance=dist, lambda_w=s.lambda_w, margin=s.lmi_margin, L_u=L_u)
+        timings["build_robust_s"] = time.perf_counter() - tb
+        try:
+            final = rsdp.solve(gamma, Qb, solver="clarabel")
+        except FunnelInfeasible as exc:
+            raise FunnelInfeasible(
+                "robust funnel (3.86) infeasible for disturbance bounds "
+                f"{np.unique(disturbance_bounds[disturbance_bounds > 0]).tolist()} with "
+                f"lambda_w = {s.lambda_w} ({exc})") from None
+        record(len(rows), final, fill_ratio(final.Q[0], Qb[0]), gamma, 0.0)
+    elif final.solver != "clarabel":
+        say("funnel: final accurate solve (clarabel) ...")
+        final = sdp.solve(gamma, Qb, solver="clarabel")
+        record(len(rows), final, fill_ratio(final.Q[0], Qb[0]), gamma, 0.0)
+
+    tc = time.perf_counter()
+    mats = lmi_matrices(t, final.Q, final.Y, final.nu, gamma, Ah, Bh, Rh, Qb, ch, s.alpha,
+                        L_u=L_u, disturbance=dist, lambda_w=s.lambda_w)
+    cert = check_certificate(mats, s.certificate_tol)
+    timings["certificate_s"] = time.perf_counter() - tc
+    say(f"funnel: certificate {'PASSED' if cert.passed else 'FAILED'}: worst rescaled eigenvalue "
+        f"margin {cert.worst_margin:.3e} ({cert.worst_constraint}) over {len(mats)} matrices")
+    Q, Y, K = _to_physical(final, scaling, mask)
+    tp = time.perf_counter()
+    post = estimate_gamma(ref, final.Q, final.Y, A, B, scaling, ch, p, s.samples_per_node,
+                          np.random.default_rng([seed, 10_000]), input_mask=mask).gamma
+    timings["posterior_gamma_s"] = time.perf_counter() - tp
+    ratio = np.max(post / np.maximum(gamma, 1e-300)) if np.any(gamma > 0) else float("inf")
+    say(f"funnel: a-posteriori gamma on the final funnel / gamma used: max {ratio:.3f}")
+    return FunnelResult(
+        Q=Q, Y=Y, K=K, alpha=s.alpha, gamma=gamma, Q_max=q_max, R_max=r_max, iterations=rows,
+        converged=converged, certificate=cert, gamma_posterior=post,
+        time_s=time.perf_counter() - t_start, variant=s.variant, timings=timings)
+
+
+_GROUPS = (("m", slice(0, 1), 1.0, "kg"), ("r", slice(1, 4), 1.0, "m"),
+           ("v", slice(4, 7), 1.0, "m/s"), ("Θ", slice(7, 10), 180.0 / math.pi, "deg"),
+           ("ω", slice(10, 13), 1.0, "rad/s"))
+
+
+def format_projection(proj: np.ndarray) -> str:
+    """Entry projections by group, e.g. ``m 100 kg | r [58.2 58.4 65.4] m | ...`` (eq. 4.4)."""
+    parts = []
+    for name, sl, f, unit in _GROUPS:
+        vals = proj[sl] * f
+        txt = " ".join(f"{v:.4g}" for v in vals)
+        parts.append(f"{name} {txt if len(vals) == 1 else '[' + txt + ']'} {unit}")
+    return " | ".join(parts)
+
+
+def format_iteration(row: FunnelIteration) -> str:
+    """One line of the iteration table."""
+    return (f"funnel it {row.iteration}: {row.solver} {row.status}, {row.variables} vars x "
+            f"{row.rows} rows ({row.lmis} LMIs {row.lmi_size}x{row.lmi_size}), "
+            f"{row.solver_iterations} solver its, SDP {row.solve_time_s:.1f} s, "
+            f"gamma {row.gamma_time_s:.1f} s (max {row.gamma_max:.3g}), kappa {row.kappa:.3f}; "
+            f"entry t0: {format_projection(row.entry_projection)}")

@@ -1,0 +1,102 @@
+"""Funnel synthesis for a scenario's plan: what ``pdgsim plan --funnel`` calls.
+
+:func:`add_funnel` reads the ``[funnel]`` table (:class:`guidance.funnel.settings.FunnelSettings`)
+of the scenario, runs Algorithm 1 (:func:`guidance.funnel.synthesis.synthesize_funnel`) around
+the plan's reference, prints progress and the per-iteration table (solver, problem size, solver
+iterations, time, κ, entry projections at t_0 as in eq. (4.4)) and returns the plan with the
+DESIGN.md funnel fields filled in. A failed synthesis (robust variant infeasible at the
+scenario's disturbance bounds, solver failure, reference without room for a funnel) raises
+:class:`pdgsim.errors.JobFailed` with the reason; a funnel that fails the LMI certificate check is
+returned only with a loud warning.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+
+import numpy as np
+
+from guidance.funnel.feasible import InfeasibleReference
+from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed
+from guidance.funnel.settings import SOLVERS, VARIANTS, FunnelSettings
+from guidance.funnel.synthesis import FunnelResult, format_projection, synthesize_funnel
+from pdgsim.disturbance import disturbance_bounds
+from pdgsim.errors import BadInput, JobFailed
+from pdgsim.planfile import Plan
+from pdgsim.scenario import Scenario
+
+
+def funnel_settings(scenario: Scenario) -> FunnelSettings:
+    """The scenario's ``[funnel]`` table (defaults when absent)."""
+    try:
+        settings = scenario.section("funnel")
+    except AttributeError:
+        settings = FunnelSettings()
+    if settings.variant not in VARIANTS:
+        raise BadInput(f"{scenario.source}: funnel.variant: must be one of "
+                       f"{', '.join(VARIANTS)} (got {settings.variant!r})")
+    if settings.inner_solver not in SOLVERS:
+        raise BadInput(f"{scenario.source}: funnel.inner_solver: must be one of "
+                       f"{', '.join(SOLVERS)} (got {settings.inner_solver!r})")
+    return settings
+
+
+def synthesize_for_plan(plan: Plan, scenario: Scenario, verbose: bool = True) -> FunnelResult:
+    """Run Algorithm 1 around ``plan`` with the scenario's settings.
+
+    Raises
+    ------
+    JobFailed
+        Infeasible or failed synthesis, with the reason.
+    """
+    settings = funnel_settings(scenario)
+    d = scenario.disturbance
+    bounds = disturbance_bounds(d.bound_translational, d.bound_rotational)
+
+    def say(line: str) -> None:
+        if verbose:
+            print(line, flush=True)
+
+    try:
+        return synthesize_funnel(
+            plan.t, plan.x, plan.u, scenario.vehicle, scenario.environment,
+            scenario.constraints, settings, disturbance_bounds=bounds, seed=scenario.seed,
+            progress=say)
+    except FunnelInfeasible as exc:
+        raise JobFailed(f"funnel synthesis ({settings.variant}) infeasible: {exc}; "
+                        "no plan written") from None
+    except FunnelSolveFailed as exc:
+        raise JobFailed(f"funnel synthesis ({settings.variant}) failed: {exc}; "
+                        "no plan written") from None
+    except InfeasibleReference as exc:
+        raise JobFailed(f"funnel synthesis: {exc}; no plan written") from None
+
+
+def add_funnel(plan: Plan, scenario: Scenario, verbose: bool = True) -> Plan:
+    """The plan with its funnel: Q, Y, K, alpha, gamma, funnel_time_s (DESIGN.md plan file).
+
+    Parameters
+    ----------
+    plan : converged SCvx plan
+    scenario : its scenario (``[funnel]`` settings, constraints, disturbance bounds, seed)
+    verbose : print progress and the iteration table
+
+    Raises
+    ------
+    JobFailed
+        When the synthesis fails (the reason says why).
+    """
+    res = synthesize_for_plan(plan, scenario, verbose)
+    if verbose:
+        print(f"funnel ({res.variant}): {'converged' if res.converged else 'NOT converged'} "
+              f"after {len(res.iterations) - 1} iterations in {res.time_s:.1f} s; entry "
+              f"projections at t0: {format_projection(res.entry_projection())}")
+    if not res.certificate.passed:
+        print(f"WARNING: funnel certificate FAILED: worst rescaled LMI eigenvalue "
+              f"{res.certificate.worst_margin:.3e} at {res.certificate.worst_constraint} "
+              f"(required >= -{funnel_settings(scenario).certificate_tol:g}); the invariance "
+              "guarantee does not hold for this funnel", file=sys.stderr, flush=True)
+    return dataclasses.replace(
+        plan, Q=res.Q, Y=res.Y, K=res.K, alpha=float(res.alpha),
+        gamma=np.asarray(res.gamma, float), funnel_time_s=float(res.time_s))
