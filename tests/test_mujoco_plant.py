@@ -349,6 +349,20 @@ def test_toppling_vehicle_is_not_upright():
     assert ev["settled"].data["upright"] is False and ev["settled"].data["tilt_deg"] > 60.0
 
 
+def test_engine_flames_out_at_dry_mass():
+    s = load_scenario(THESIS, [HIGH_UP, "initial.mass=25300.0"])  # ~0.5 s of propellant
+    plant = MujocoPlant(s)
+    u = np.array([0.0, 0.0, 5e5, 0.0, 0.0, 0.0])
+    events = []
+    for _ in range(50):
+        plant.step(u, 0.02)
+        events += plant.pop_events()
+    assert [(e.event, e.data["reason"]) for e in events] == [("engine_cut", "propellant exhausted")]
+    p = model_params(s.vehicle, s.environment)
+    assert events[0].t == pytest.approx(300.0 / (p.alpha * 5e5 + p.beta), abs=0.003)
+    assert plant.state()[0] == s.vehicle.dry_mass and np.all(plant.applied_control()[:3] == 0.0)
+
+
 def test_divergence_is_reported_and_stops_the_plant():
     s = load_scenario(THESIS, ["plant.divergence_speed=5.0"])  # the thesis start is at 18 m/s
     plant = MujocoPlant(s)

@@ -482,14 +482,16 @@ class MujocoPlant:
         contact (touchdown, engine cut). Returns the number of steps taken.
         """
         m, d = self.model, self.data
-        h = k * dt
-        t_mid = self._t + 0.5 * h
         force, torque = self._applied[0:3], self._applied[3:6]
         thrust = float(np.linalg.norm(force))
         mdot = -(self._p.alpha * thrust + self._p.beta) if self.actuators.engine_on else 0.0
-        w = None if self.disturbance is None else np.asarray(self.disturbance(t_mid), float)
+        w = None if self.disturbance is None else np.asarray(self.disturbance(self._t + 0.5 * k * dt), float)
         if w is not None:
             mdot += w[0]
+        if mdot < 0.0 and self.actuators.engine_on:  # end the update when the propellant runs out
+            k = max(1, min(k, math.ceil((self._mass - self._dry_mass) / (-mdot * dt) - 1e-9)))
+        h = k * dt
+        t_mid = self._t + 0.5 * h
         m_mid = max(self._mass + 0.5 * h * mdot, self._dry_mass)
         self._set_mass_properties(m_mid)
 
