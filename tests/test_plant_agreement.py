@@ -101,6 +101,8 @@ def test_same_scenario_and_seed_give_an_identical_state_log(plant: str, plan: Pl
     a = _states(s, plan, plant, tmp_path / "a.mcap")
     b = _states(s, plan, plant, tmp_path / "b.mcap")
     assert np.array_equal(a, b)
+    if plant == "analytic":
+        return  # seed dependence on the analytic plant: tests/test_runner.py
     s2 = load_scenario(SCENARIOS / "thesis.toml", [*sets, "seed=12"])  # the last --set wins
     c = _states(s2, plan, plant, tmp_path / "c.mcap")
     m = min(len(a), len(c))
