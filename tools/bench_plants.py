@@ -64,6 +64,29 @@ def main() -> None:
                       f"wall min {min(walls):.3f} / median {med:.3f} / max {max(walls):.3f} s, "
                       f"{sim_t / med:6.1f}x real time, {steps / med:9.0f} steps/s "
                       f"(end: {res.reason})")
+    _dynamics_cost(scenario, args.repeat)
+
+
+def _dynamics_cost(scenario, repeat: int) -> None:
+    """What bounds the analytic plant: one call of guidance.dynamics.dynamics on one state."""
+    import numpy as np
+
+    from guidance.dynamics import dynamics
+    from guidance.params import model_params
+
+    p = model_params(scenario.vehicle, scenario.environment)
+    x = scenario.initial_state()
+    u = np.array([1.0e4, 0.0, 5.0e5, 0.0, 0.0, 0.0])
+    per_call = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        for _ in range(2000):
+            dynamics(x, u, p)
+        per_call.append((time.perf_counter() - start) / 2000)
+    med = statistics.median(per_call)
+    print(f"guidance.dynamics on one state: min {min(per_call) * 1e6:.0f} / median {med * 1e6:.0f} / "
+          f"max {max(per_call) * 1e6:.0f} us per call; RK4 at 50 Hz needs 200 calls per second "
+          f"of flight = {200 * med:.3f} s wall per flight second")
 
 
 if __name__ == "__main__":
