@@ -13,16 +13,27 @@ in scaled variables. Everything that is SCvx itself lives here:
 * solve step: one SOCP per iteration, assembled as sparse conic data and solved by Clarabel;
 * stopping rule (3.36), together with a small virtual-control norm.
 
-Weight adaptation (beyond the thesis, for robustness): when an iteration ends with virtual
-control that is not small, w_ν is multiplied by ``vc_weight_growth`` (up to ``vc_weight_max``),
-so that a subproblem cannot buy its way out of the dynamics forever; and when Clarabel fails on a
-subproblem with a numerical status (not infeasibility), the iteration is retried once with a
-stiffer trust region (w_tr × ``tr_weight_retry``), which keeps the step inside the region where
-the linearisation is accurate.
+Adaptation (beyond the thesis' fixed initial weights; it makes convergence fast and robust):
+
+* trust region, from the linearisation error e = max |P_x⁻¹ defect(new) + ν̂| — the part of
+  the nonlinear defect of the new iterate that the linear model did not predict. Since the step
+  scales like 1/w_tr and e like the step squared, w_tr ← w_tr √(e / e_target) (by at most a
+  factor ``tr_weight_factor`` per iteration, and not at all while e_target ≤ e ≤ e_high);
+  iterates with e > ``defect_reject`` are rejected.
+* closing: once an iterate is dynamically consistent (defects below e_target, ν̂ negligible)
+  and improves the cost by less than ``cost_stall`` with a negligible trust region
+  (w_tr ≤ ``tr_weight_free``), further iterations cannot pay: w_tr is then multiplied by
+  ``tr_weight_stall`` at every iteration, the steps shrink and (3.36) ends the loop. This also
+  damps the 2-cycles a nearly free trust region can fall into along flat directions.
+* w_ν may grow by ``vc_weight_growth`` after iterations that still need virtual control (1 by
+  default: the thesis' fixed w_ν), and a numerically failed subproblem is retried once with
+  w_tr × ``tr_weight_retry``.
+* the trust-region term of s is counted N times (s is part of every z_k in (3.32)).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -127,9 +138,15 @@ class SCvxSettings:
     tr_weight_retry : float
         Factor on w_tr for the one retry of a numerically failed subproblem.
     tr_weight_min, tr_weight_max, tr_weight_factor : float
-        Bounds of w_tr and the factor by which it is changed by the ratio test.
-    rho_reject, rho_low, rho_high : float
-        Thresholds of the ratio test (see :func:`scvx`).
+        Bounds of w_tr and the largest factor by which it changes in one iteration.
+    adaptation : {"defect", "ratio", "none"}
+        Trust-region rule: linearisation error (default, module docstring), the classical
+        ratio test with thresholds ``rho_reject``, ``rho_low``, ``rho_high``, or fixed w_tr.
+    defect_reject, defect_target, defect_high : float
+        Linearisation-error levels (scaled state units) of the "defect" rule.
+    cost_stall, tr_weight_free, tr_weight_stall : float
+        Closing rule: a cost gain below ``cost_stall`` (problem cost units) with
+        w_tr ≤ ``tr_weight_free`` starts multiplying w_tr by ``tr_weight_stall`` per iteration.
     substeps : int
         RK4 steps per interval in the discretisation.
     """
@@ -144,18 +161,18 @@ class SCvxSettings:
     tr_weight_retry: float = 10.0
     tr_weight_min: float = 1e-3
     tr_weight_max: float = 1e3
-    tr_weight_factor: float = 4.0
+    tr_weight_factor: float = 10.0
     rho_reject: float = 0.0
     rho_low: float = 0.25
     rho_high: float = 0.7
     adaptation: str = "defect"
     defect_reject: float = 3e-1
-    defect_high: float = 5e-2
-    defect_low: float = 5e-3
+    defect_target: float = 3e-2
+    defect_high: float = 1e-1
     cost_stall: float = 1e-3
     tr_weight_free: float = 1e-2
     tr_weight_stall: float = 10.0
-    substeps: int = 4
+    substeps: int = 2
 
 
 @dataclass(frozen=True)
@@ -248,11 +265,18 @@ def _add_virtual_control_penalty(program: ConicProgram, var: Variables, weight: 
 
 
 def _add_trust_region(program: ConicProgram, var: Variables, ref_hat: tuple, weight: float) -> None:
-    """w_tr Σ_k ||ẑ_k - z̄̂_k||², eq. (3.32), with z = (s, x, u) in scaled units."""
+    """w_tr Σ_k ||ẑ_k - z̄̂_k||², eq. (3.32), with z_k = (s, x_k, u_k) in scaled units.
+
+    s belongs to every z_k, so its term is counted N times: W_tr = w_tr diag(N, I, I). Counted
+    once, a change of the flight time would be N times cheaper than the same change of every
+    node and the first iterations would fix the inconsistency of the guess mostly through s.
+    """
     xh, uh, sh = ref_hat
-    for idx, val in ((var.x, xh), (var.u, uh), (np.array([var.s]), np.array([sh]))):
-        program.add_quadratic(idx, weight)
-        program.add_linear(idx, -2.0 * weight * np.ravel(val))
+    n = var.x.shape[0]
+    for idx, val, w in ((var.x, xh, weight), (var.u, uh, weight),
+                        (np.array([var.s]), np.array([sh]), weight * n)):
+        program.add_quadratic(idx, w)
+        program.add_linear(idx, -2.0 * w * np.ravel(val))
 
 
 def _subproblem(problem: SCvxProblem, ref: Trajectory, disc: Discretization, w_vc: float, w_tr: float):
@@ -279,13 +303,10 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
     step), and stop when max_k ||x̂_k - x̄̂_k||_2 < δx_tol (3.36) and Σ ||ν̂_k||_1 is below
     ``vc_tolerance``.
 
-    Trust-region adaptation (beyond the thesis' fixed w_tr): the solution of the subproblem is
-    judged by the ratio ρ of the actual to the predicted decrease of the penalised cost
-    J = cost + w_ν Σ_k ||P_x⁻¹ defect_k||_1, the defect being that of the nonlinear propagation
-    (which the next discretisation computes anyway). ρ < ``rho_reject``: the step is rejected and
-    w_tr grows; ρ < ``rho_low``: accepted, w_tr grows; ρ > ``rho_high``: accepted, w_tr shrinks.
-    A large w_tr makes the problem a careful proximal method, a small one lets a well-linearised
-    problem converge in a few iterations.
+    The trust-region weight and the closing rule are adapted as described in the module
+    docstring; the ratio ρ of the actual to the predicted decrease of the penalised cost
+    J = cost + w_ν Σ ||P_x⁻¹ defect||_1 is recorded for diagnostics (``adaptation="ratio"``
+    uses it instead: the classical SCvx ratio test).
 
     Parameters
     ----------
@@ -351,15 +372,14 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
                 w_tr_next = w_tr
         elif cfg.adaptation == "defect":
             accepted = lin_err <= cfg.defect_reject
-            if lin_err > cfg.defect_high:
-                w_tr_next = w_tr * cfg.tr_weight_factor
-            elif lin_err < cfg.defect_low:
-                w_tr_next = w_tr / cfg.tr_weight_factor
-            else:
-                w_tr_next = w_tr
+            # step ∝ 1/w_tr and linearisation error ∝ step², so aim at defect_target
+            ratio = math.sqrt(max(lin_err, 1e-16) / cfg.defect_target)
+            if cfg.defect_target <= lin_err <= cfg.defect_high:
+                ratio = 1.0
+            w_tr_next = w_tr * min(max(ratio, 1.0 / cfg.tr_weight_factor), cfg.tr_weight_factor)
         else:
             accepted, w_tr_next = True, w_tr
-        consistent = max(defect_max, max_new) < cfg.defect_low and vc < cfg.vc_tolerance
+        consistent = max(defect_max, max_new) < cfg.defect_target and vc < cfg.vc_tolerance
         if accepted and consistent and problem.cost(ref) - cost_new < cfg.cost_stall:
             if w_tr <= cfg.tr_weight_free:
                 closing = True  # stopped paying with a negligible trust region: close out

@@ -63,3 +63,42 @@ def plan_scenario(scenario: Scenario) -> Plan:
         iterate and must not be flown. Use :func:`solve_scenario` for the reason.
     """
     return solve_scenario(scenario)[0]
+
+
+#: The two scenario families of the planner's acceptance tests and benchmark.
+FAMILIES = ("thesis", "divert_no_rcs")
+
+
+def random_initial_condition(family: str, rng) -> list[str]:
+    """``--set`` overrides of one random initial condition of a scenario family.
+
+    ``"thesis"`` (scenarios/thesis.toml): altitude 200-500 m, horizontal offset uniform in
+    ±300 m per axis, horizontal speed ≤ 15 m/s in a random direction, vertical speed
+    -25...-5 m/s. ``"divert_no_rcs"`` (scenarios/divert_no_rcs.toml): altitude 500 m, offset
+    ±300 m per axis, descending at 60-100 m/s, horizontal speed ≤ 10 m/s pointing back towards
+    the pad.
+
+    Parameters
+    ----------
+    family : str
+        One of :data:`FAMILIES`.
+    rng : numpy.random.Generator
+    """
+    import numpy as np
+
+    xy = rng.uniform(-300.0, 300.0, 2)
+    if family == "thesis":
+        z = rng.uniform(200.0, 500.0)
+        heading = rng.uniform(0.0, 2.0 * np.pi)
+        vh = rng.uniform(0.0, 15.0) * np.array([np.cos(heading), np.sin(heading)])
+        vz = rng.uniform(-25.0, -5.0)
+    elif family == "divert_no_rcs":
+        z = 500.0
+        back = -xy / max(float(np.linalg.norm(xy)), 1e-9)
+        vh = rng.uniform(0.0, 10.0) * back
+        vz = -rng.uniform(60.0, 100.0)
+    else:
+        raise ValueError(f"unknown scenario family {family!r} (expected one of {FAMILIES})")
+    pos = [float(xy[0]), float(xy[1]), float(z)]
+    vel = [float(vh[0]), float(vh[1]), float(vz)]
+    return [f"initial.position={pos}", f"initial.velocity={vel}"]

@@ -1,0 +1,111 @@
+"""Benchmark of the SCvx planner: wall time, iterations and convergence rate.
+
+Repeated solves of the thesis case, then random initial conditions of both scenario families
+(``pdgsim.planning.random_initial_condition``, seeded ``default_rng([seed, i])``). Timing is the
+whole SCvx — scenario loaded → plan in memory — interpreter start excluded. Every plan is also
+checked: fine-step RK4 of its FOH controls through the nonlinear model from x0 (terminal
+position / velocity / attitude error) and the constraints (3.10)-(3.18) at every node.
+
+    python tools/bench_planner.py [--repeats 20] [--random 50] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from guidance.dynamics import dynamics
+from guidance.foh import foh
+from guidance.landing import constraint_tolerances, constraint_violations
+from pdgsim.planning import FAMILIES, random_initial_condition, scenario_problem, solve_scenario
+from pdgsim.scenario import load_scenario
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+def rk4_terminal(problem, traj, substeps: int = 50) -> np.ndarray:
+    """Fine-step RK4 of ẋ = f(x, u_FOH(t)) from x0 over the plan; the final state."""
+    t, x = traj.t, problem.x0.copy()
+    for k in range(len(t) - 1):
+        h = (t[k + 1] - t[k]) / substeps
+        for i in range(substeps):
+            ta = t[k] + i * h
+            ua, um, ub = foh(t, traj.u, ta), foh(t, traj.u, ta + 0.5 * h), foh(t, traj.u, ta + h)
+            k1 = dynamics(x, ua, problem.params)
+            k2 = dynamics(x + 0.5 * h * k1, um, problem.params)
+            k3 = dynamics(x + 0.5 * h * k2, um, problem.params)
+            k4 = dynamics(x + h * k3, ub, problem.params)
+            x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+def check(scenario, result) -> tuple[float, float, float, bool]:
+    """(position error m, velocity error m/s, attitude error deg, constraints ok)."""
+    problem = scenario_problem(scenario)
+    xe = rk4_terminal(problem, result.trajectory)
+    xf = problem.xf
+    viol = constraint_violations(problem, result.trajectory)
+    tol = constraint_tolerances(problem)
+    return (
+        float(np.linalg.norm(xe[1:4] - xf[1:4])),
+        float(np.linalg.norm(xe[4:7] - xf[4:7])),
+        float(np.degrees(np.max(np.abs(xe[7:10] - xf[7:10])))),
+        all(viol[k] <= tol[k] for k in viol),
+    )
+
+
+def _stats(label: str, times, iters, ok, n) -> None:
+    t = 1e3 * np.asarray(times)
+    print(f"{label:<28} n={n:<4d} converged {ok}/{n} ({100.0 * ok / n:.0f} %)  "
+          f"time ms min/median/max {t.min():.0f} / {np.median(t):.0f} / {t.max():.0f}  "
+          f"iterations min/median/max {min(iters)} / {int(np.median(iters))} / {max(iters)}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=20, help="solves of the thesis case")
+    ap.add_argument("--random", type=int, default=50, help="random initial conditions per family")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+
+    scenario = load_scenario(SCENARIOS / "thesis.toml")
+    times, iters = [], []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        plan, result = solve_scenario(scenario)
+        times.append(time.perf_counter() - t0)
+        iters.append(result.iterations)
+    _stats("thesis case", times, iters, sum([plan.converged] * args.repeats), args.repeats)
+    pe, ve, ae, cons = check(scenario, result)
+    print(f"  {result.status}: t_f = {plan.t[-1]:.3f} s, final mass = {plan.x[-1, 0]:.1f} kg; "
+          f"RK4 terminal error |dr| = {pe:.2e} m, |dv| = {ve:.2e} m/s, attitude {ae:.2e} deg; "
+          f"constraints {'hold' if cons else 'VIOLATED'}")
+
+    for family in FAMILIES:
+        times, iters, ok, worst = [], [], 0, [0.0, 0.0, 0.0]
+        bad = []
+        for i in range(args.random):
+            overrides = random_initial_condition(family, np.random.default_rng([args.seed, i]))
+            sc = load_scenario(SCENARIOS / f"{family}.toml", overrides)
+            t0 = time.perf_counter()
+            plan, result = solve_scenario(sc)
+            times.append(time.perf_counter() - t0)
+            iters.append(result.iterations)
+            pe, ve, ae, cons = check(sc, result)
+            landed = result.converged and pe <= 1.0 and ve <= 0.2 and ae <= 1.0 and cons
+            ok += landed
+            worst = [max(worst[0], pe), max(worst[1], ve), max(worst[2], ae)]
+            if not landed:
+                bad.append((i, result.status, result.iterations, overrides))
+        _stats(f"{family} random ICs", times, iters, ok, args.random)
+        print(f"  worst RK4 terminal error |dr| = {worst[0]:.2e} m, |dv| = {worst[1]:.2e} m/s, "
+              f"attitude {worst[2]:.2e} deg")
+        for i, status, it, ov in bad:
+            print(f"  run {i}: {status} after {it} iterations, {' '.join(ov)}")
+
+
+if __name__ == "__main__":
+    main()
