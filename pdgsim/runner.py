@@ -15,8 +15,8 @@ A run ends (``/pdg/events`` ``{"event": "end", "reason": ...}``) with one of the
 - ``"wall_time"``: the run took longer than ``sim.wall_time_limit_s`` on the wall clock;
 - ``"interrupted"``: Ctrl-C (the log is closed properly, then the interrupt propagates).
 
-Randomness: run ``i`` draws from ``numpy.random.default_rng([seed, i])``, spawned into one
-stream for the eq. (4.5) disturbance schedule and one for the plant (wind gusts).
+Randomness: run ``i`` draws its eq. (4.5) disturbance schedule from
+``numpy.random.default_rng([seed, i])``; the plant (wind gusts) gets a child stream spawned from it.
 """
 
 from __future__ import annotations
@@ -86,9 +86,14 @@ class _Clock:
 
 
 def run_rng(seed: int, run_index: int = 0) -> tuple[np.random.Generator, np.random.Generator]:
-    """The two generators of run ``run_index``: (disturbance, plant), from default_rng([seed, i])."""
-    dist_rng, plant_rng = np.random.default_rng([seed, run_index]).spawn(2)
-    return dist_rng, plant_rng
+    """The two generators of run ``run_index``: (disturbance, plant).
+
+    The disturbance schedule is drawn from ``default_rng([seed, i])`` itself (so it is exactly
+    ``sample_disturbances(t, ..., default_rng([seed, i]))``); the plant (wind gusts) gets a child
+    spawned from it, independent of whether disturbances are drawn.
+    """
+    dist_rng = np.random.default_rng([seed, run_index])
+    return dist_rng, dist_rng.spawn(1)[0]
 
 
 def disturbance_for(scenario: Scenario, plan: Plan, rng: np.random.Generator) -> DisturbanceSchedule | None:

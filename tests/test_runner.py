@@ -232,3 +232,15 @@ def test_registries_reject_unknown_names(thesis: Scenario, plan: Plan, tmp_path)
     with pytest.raises(BadInput):
         run_scenario(thesis, plan, "open-loop", "nope", tmp_path / "x.mcap")
     assert make_plant("analytic", thesis).name == "analytic"
+
+
+def test_run_i_draws_its_disturbances_from_default_rng_seed_i(thesis: Scenario, plan: Plan) -> None:
+    from pdgsim.disturbance import sample_disturbances
+    from pdgsim.runner import disturbance_for
+
+    s = dataclasses.replace(thesis, seed=21, disturbance=dataclasses.replace(
+        thesis.disturbance, enabled=True))
+    d = disturbance_for(s, plan, run_rng(s.seed, 4)[0])
+    ref = sample_disturbances(plan.t, 0.1, 0.01, np.random.default_rng([21, 4]))
+    assert np.array_equal(d.w, ref.w)
+    assert np.abs(d.w[:, :7]).max() <= 0.1 and np.abs(d.w[:, 7:]).max() <= 0.01
