@@ -13,11 +13,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from guidance.attitude import dcm_body_from_inertial  # noqa: E402
-from pdgsim.replay import RunLog  # noqa: E402
+from guidance.attitude import dcm_body_from_inertial
+from pdgsim.replay import RunLog
 
 _AXES = ("x", "y", "z")
 

@@ -120,7 +120,7 @@ FOXGLOVE_SCHEMAS: dict[str, tuple[str, dict]] = {
 
 
 def _stamp(t: float) -> dict[str, int]:
-    ns = max(0, int(round(t * 1e9)))
+    ns = max(0, round(t * 1e9))
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
@@ -191,7 +191,7 @@ class RunLogger:
         plan_nodes: dict[str, np.ndarray] | None = None,
         flush_interval_s: float = FLUSH_INTERVAL_S, chunk_size: int = CHUNK_SIZE,
     ):
-        self._file = open(path, "wb")
+        self._file = open(path, "wb")  # noqa: SIM115 - closed in close()
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=f"pdgsim {metadata.get('version', '')}".strip())
         self._channels: dict[str, int] = {}
@@ -218,7 +218,7 @@ class RunLogger:
 
     def write(self, topic: str, t: float, message: dict[str, Any]) -> None:
         """Write ``message`` (JSON-serialisable) on ``topic`` with log time ``t`` s."""
-        ns = max(0, int(round(t * 1e9)))
+        ns = max(0, round(t * 1e9))
         self._writer.add_message(self._channel(topic), log_time=ns, publish_time=ns,
                                  data=_ENCODER.encode(message).encode())
 
@@ -236,7 +236,7 @@ class RunLogger:
             self._writer.finish()
             self._file.close()
 
-    def __enter__(self) -> "RunLogger":
+    def __enter__(self) -> RunLogger:  # noqa: PYI034
         return self
 
     def __exit__(self, *exc: object) -> None:

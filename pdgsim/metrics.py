@@ -225,7 +225,7 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
         "end": ({k: v for k, v in ends[-1].items() if k != "event"} if ends
                 else {"reason": "log ends without an end event (writer killed?)",
                       "t": float(t[-1])}),
-        "samples": int(len(t)),
+        "samples": len(t),
         "events": sorted({e["event"] for e in log.events()}),
     }
     if touchdown is not None or meta.get("plant") == "mujoco":

@@ -97,7 +97,7 @@ def read_run(path: str | Path) -> RunLog:
     """
     src = str(path)
     try:
-        f = open(path, "rb")
+        f = open(path, "rb")  # noqa: SIM115 - used in a with block below
     except FileNotFoundError:
         raise RunLogError(f"{src}: no such run log") from None
     except OSError as exc:

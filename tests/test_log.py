@@ -94,7 +94,7 @@ def test_pose_quaternion_matches_the_dcm() -> None:
 
 
 def test_truncated_log_reads_up_to_the_tear(disturbed_run, tmp_path) -> None:
-    path, res = disturbed_run
+    path, _ = disturbed_run
     data = path.read_bytes()
     full = read_run(path)
     assert full.complete and full.error is None

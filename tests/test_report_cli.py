@@ -60,7 +60,7 @@ def test_run_then_report_json_agrees_with_the_logged_final_state(plans, tmp_path
         capsys.readouterr()
         assert main(["report", str(out), "--json"]) == 0
         report = json.loads(capsys.readouterr().out)
-        t, x, meta = _last_state(out)
+        t, x, _ = _last_state(out)
         s = load_scenario(THESIS, sets)
         check = landing_check(x, np.asarray(s.target.position), np.asarray(s.target.velocity))
         assert report["criterion_state"]["t"] == pytest.approx(t)

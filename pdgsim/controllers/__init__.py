@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from pdgsim.controllers.base import ControlUpdate, Controller
+from pdgsim.controllers.base import Controller, ControlUpdate
 from pdgsim.errors import BadInput
 from pdgsim.planfile import Plan
 from pdgsim.scenario import Scenario

@@ -9,6 +9,7 @@ thesis evaluates its landing criterion (CoM 20 m above the pad).
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -80,7 +81,7 @@ class AnalyticPlant:
             nodes = self._disturbance.t_nodes
             eps = 1e-9 * max(1.0, abs(t1))
             cuts = [t0, *nodes[(nodes > t0 + eps) & (nodes < t1 - eps)].tolist(), t1]
-        for a, b in zip(cuts[:-1], cuts[1:]):
+        for a, b in itertools.pairwise(cuts):
             w = None if self._disturbance is None else self._disturbance(0.5 * (a + b))
             if not self._integrate(u, w, a, b):
                 return
