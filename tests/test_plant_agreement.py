@@ -2,10 +2,11 @@
 
 Done-when of the runner issue: the analytic plant reproduces the plan's nodes within 0.5 m; the
 analytic and MuJoCo trajectories differ by <= 0.5 m in position and <= 0.5 deg in attitude over the
-whole flight, and the masses at t_f by <= 1 kg. The MuJoCo plant scales its inertia with the mass by
-default (a truth-plant effect the thesis model (3.9) does not have: J is constant there), so the
-like-for-like comparison sets ``plant.scale_inertia_with_mass = false``. Also: same scenario and
-seed give an identical ``/pdg/state`` log on either plant.
+whole flight, and the masses at t_f by <= 1 kg. The MuJoCo plant can scale its inertia with the
+mass (a truth-plant effect the thesis model (3.9) does not have: J is constant there; with it the
+open-loop thesis flight missed the pad by 7.7 m), so the like-for-like comparison sets
+``plant.scale_inertia_with_mass = false`` explicitly (scenarios/thesis.toml does too). Also: same
+scenario and seed give an identical ``/pdg/state`` log on either plant.
 """
 
 from __future__ import annotations
