@@ -13,6 +13,7 @@ less than re-canonicalising a modelling-layer problem at every SCvx iteration.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import clarabel
@@ -131,7 +132,8 @@ class ConicSolution:
     status: str
     z: np.ndarray
     iterations: int
-    solve_time_s: float
+    solve_time_s: float  # Clarabel setup + solve, wall time
+    assembly_time_s: float = 0.0  # building the standard form
 
     @property
     def ok(self) -> bool:
@@ -155,8 +157,11 @@ def solve(program: ConicProgram, settings: clarabel.DefaultSettings | None = Non
         ``status`` is the Clarabel ``SolverStatus`` name (``"Solved"``, ``"PrimalInfeasible"``,
         ``"InsufficientProgress"``, ...).
     """
+    t0 = time.perf_counter()
     P, q, A, b, cones = program.standard_form()
+    t1 = time.perf_counter()
     solver = clarabel.DefaultSolver(P, q, A, b, cones, settings or default_settings())
     sol = solver.solve()
+    t2 = time.perf_counter()
     status = str(sol.status).split(".")[-1]
-    return ConicSolution(status, np.asarray(sol.x), int(sol.iterations), float(sol.solve_time))
+    return ConicSolution(status, np.asarray(sol.x), int(sol.iterations), t2 - t1, t1 - t0)

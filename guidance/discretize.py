@@ -8,7 +8,9 @@ affine system (3.28)
 
 The state-transition matrix (3.27) and the four integrals of (3.29) are integrated together with
 the nonlinear state by the classical RK4 method, for **all N-1 intervals at once**: every array
-carries the interval index as its leading axis, so one RK4 step advances every interval.
+carries the interval index as its leading axis, so one RK4 step advances every interval. As the
+RK4 stages of the state do not depend on φ, the state is integrated first; the Jacobians and the
+φ⁻¹ products at all stages of all intervals are then evaluated in one batched call each.
 """
 
 from __future__ import annotations
@@ -99,36 +101,55 @@ def foh_discretize(
     K = n_nodes - 1
     u0, u1 = u_ref[:-1], u_ref[1:]
     s = float(s_ref)
-    eye = np.broadcast_to(np.eye(nx), (K, nx, nx))
+    h = 1.0 / (K * substeps)  # RK4 step in τ
+    # RK4 stage fractions σ within an interval, in stage order (4 per substep)
+    sig = np.array([[i, i + 0.5, i + 0.5, i + 1.0] for i in range(substeps)]).ravel() / substeps
+    w_rk = np.tile([1.0, 2.0, 2.0, 1.0], substeps) * (h / 6.0)
 
-    def rates(sigma: float, x, phi):
-        """Derivatives w.r.t. τ at interval fraction ``sigma`` ∈ [0, 1]."""
-        lam_m, lam_p = 1.0 - sigma, sigma  # λ⁻, λ⁺ of eq. (3.25)
-        u = lam_m * u0 + lam_p * u1
-        fx = f(x, u)
-        a_c, b_c = jac(x, u)
-        a = s * a_c
-        b = s * b_c
-        r = -np.einsum("kij,kj->ki", a, x) - np.einsum("kij,kj->ki", b, u)
-        # φ⁻¹ [λ⁻B, λ⁺B, S, R] in one batched solve
-        rhs = np.concatenate([lam_m * b, lam_p * b, fx[..., None], r[..., None]], axis=-1)
-        integrand = np.linalg.solve(phi, rhs)
-        return s * fx, a @ phi, integrand
-
-    h = 1.0 / (K * substeps)  # step in τ
+    # 1) the nonlinear state (3.21); the stage points do not depend on φ, so they are
+    #    recorded and the Jacobians are evaluated afterwards in a single call
+    x_st = np.empty((4 * substeps, K, nx))
+    f_st = np.empty((4 * substeps, K, nx))
+    u_st = (1.0 - sig)[:, None, None] * u0 + sig[:, None, None] * u1
     x = x_ref[:-1].copy()
-    phi = eye.copy()
-    acc = np.zeros((K, nx, 2 * nu + 2))
     for i in range(substeps):
-        sig0 = i / substeps
-        dsig = 1.0 / substeps
-        k1 = rates(sig0, x, phi)
-        k2 = rates(sig0 + 0.5 * dsig, x + 0.5 * h * k1[0], phi + 0.5 * h * k1[1])
-        k3 = rates(sig0 + 0.5 * dsig, x + 0.5 * h * k2[0], phi + 0.5 * h * k2[1])
-        k4 = rates(sig0 + dsig, x + h * k3[0], phi + h * k3[1])
-        x = x + h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-        phi = phi + h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-        acc = acc + h / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+        j = 4 * i
+        x_st[j] = x
+        f_st[j] = f(x, u_st[j])
+        x_st[j + 1] = x + 0.5 * h * s * f_st[j]
+        f_st[j + 1] = f(x_st[j + 1], u_st[j + 1])
+        x_st[j + 2] = x + 0.5 * h * s * f_st[j + 1]
+        f_st[j + 2] = f(x_st[j + 2], u_st[j + 2])
+        x_st[j + 3] = x + h * s * f_st[j + 2]
+        f_st[j + 3] = f(x_st[j + 3], u_st[j + 3])
+        x = x + s * h / 6.0 * (f_st[j] + 2.0 * f_st[j + 1] + 2.0 * f_st[j + 2] + f_st[j + 3])
+    a_c, b_c = jac(x_st, u_st)
+    a = s * a_c  # A(τ) = s ∂f/∂x at every stage, eq. (3.23)
+    b = s * b_c  # B(τ)
+
+    # 2) the state-transition matrix (3.27) with the same RK4 stages
+    phi_st = np.empty((4 * substeps, K, nx, nx))
+    phi = np.broadcast_to(np.eye(nx), (K, nx, nx)).copy()
+    for i in range(substeps):
+        j = 4 * i
+        phi_st[j] = phi
+        k1 = a[j] @ phi
+        phi_st[j + 1] = phi + 0.5 * h * k1
+        k2 = a[j + 1] @ phi_st[j + 1]
+        phi_st[j + 2] = phi + 0.5 * h * k2
+        k3 = a[j + 2] @ phi_st[j + 2]
+        phi_st[j + 3] = phi + h * k3
+        k4 = a[j + 3] @ phi_st[j + 3]
+        phi = phi + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    # 3) the integrals of (3.29): φ⁻¹ [λ⁻B, λ⁺B, S, R] at every stage in one batched solve,
+    #    summed with the RK4 weights; S = f and R = -A x - B u along the propagated state
+    r = -np.einsum("skij,skj->ski", a, x_st) - np.einsum("skij,skj->ski", b, u_st)
+    lam_m = (1.0 - sig)[:, None, None, None]
+    lam_p = sig[:, None, None, None]
+    rhs = np.concatenate([lam_m * b, lam_p * b, f_st[..., None], r[..., None]], axis=-1)
+    integrand = np.linalg.solve(phi_st, rhs)
+    acc = np.einsum("s,skij->kij", w_rk, integrand)
 
     out = phi @ acc  # A_k ∫ φ⁻¹ (...) dτ, eq. (3.29)
     return Discretization(

@@ -137,8 +137,8 @@ class SCvxSettings:
         w_ν ← min(w_ν × growth, max) after an iteration whose ν is above ``vc_tolerance``.
     tr_weight_retry : float
         Factor on w_tr for the one retry of a numerically failed subproblem.
-    tr_weight_min, tr_weight_max, tr_weight_factor : float
-        Bounds of w_tr and the largest factor by which it changes in one iteration.
+    tr_weight_min, tr_weight_max, tr_weight_factor, tr_weight_shrink : float
+        Bounds of w_tr and the largest factors by which it grows / shrinks in one iteration.
     adaptation : {"defect", "ratio", "none"}
         Trust-region rule: linearisation error (default, module docstring), the classical
         ratio test with thresholds ``rho_reject``, ``rho_low``, ``rho_high``, or fixed w_tr.
@@ -162,6 +162,7 @@ class SCvxSettings:
     tr_weight_min: float = 1e-3
     tr_weight_max: float = 1e3
     tr_weight_factor: float = 10.0
+    tr_weight_shrink: float = 10.0
     rho_reject: float = 0.0
     rho_low: float = 0.25
     rho_high: float = 0.7
@@ -171,7 +172,7 @@ class SCvxSettings:
     defect_high: float = 1e-1
     cost_stall: float = 1e-3
     tr_weight_free: float = 1e-2
-    tr_weight_stall: float = 10.0
+    tr_weight_stall: float = 1000.0
     substeps: int = 2
 
 
@@ -206,6 +207,7 @@ class SCvxResult:
     iterations: int
     solve_time_s: float
     history: list[IterationRecord] = field(default_factory=list)
+    timing: dict[str, float] = field(default_factory=dict)  # wall time per part, s
 
 
 def add_dynamics(program: ConicProgram, var: Variables, disc: Discretization, sc: Scaling) -> None:
@@ -322,8 +324,12 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
     sc = problem.scaling
     cfg = settings
 
+    timing = {"discretize": 0.0, "assembly": 0.0, "solver": 0.0}
+
     def propagate(traj: Trajectory) -> tuple[Discretization, np.ndarray]:
+        t0 = time.perf_counter()
         disc = foh_discretize(traj.x, traj.u, traj.s, problem.dynamics, problem.jacobians, cfg.substeps)
+        timing["discretize"] += time.perf_counter() - t0
         return disc, disc.defect(traj.x) / sc.Px
 
     ref = problem.initial_guess()
@@ -334,10 +340,10 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
     status, converged, it = "iteration limit", False, 0
     closing = False
     for it in range(1, cfg.max_iterations + 1):
-        sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr)
+        sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing)
         if not sol.ok and sol.status not in ("PrimalInfeasible", "DualInfeasible"):
             w_tr *= cfg.tr_weight_retry
-            sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr)
+            sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing)
         if not sol.ok:
             status = f"subproblem {sol.status}"
             history.append(IterationRecord(np.nan, np.nan, defect_max, np.nan, np.nan, np.nan, w_tr,
@@ -376,7 +382,7 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
             ratio = math.sqrt(max(lin_err, 1e-16) / cfg.defect_target)
             if cfg.defect_target <= lin_err <= cfg.defect_high:
                 ratio = 1.0
-            w_tr_next = w_tr * min(max(ratio, 1.0 / cfg.tr_weight_factor), cfg.tr_weight_factor)
+            w_tr_next = w_tr * min(max(ratio, 1.0 / cfg.tr_weight_shrink), cfg.tr_weight_factor)
         else:
             accepted, w_tr_next = True, w_tr
         consistent = max(defect_max, max_new) < cfg.defect_target and vc < cfg.vc_tolerance
@@ -394,9 +400,14 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
             ref, disc, defect_l1, defect_max = new, disc_new, l1_new, max_new
         if vc >= cfg.vc_tolerance:
             w_vc = min(w_vc * cfg.vc_weight_growth, cfg.vc_weight_max)
-    return SCvxResult(ref, converged, status, it, time.perf_counter() - t_start, history)
+    return SCvxResult(ref, converged, status, it, time.perf_counter() - t_start, history, timing)
 
 
-def _solve_iteration(problem, ref, disc, w_vc, w_tr) -> tuple[ConicSolution, Variables]:
+def _solve_iteration(problem, ref, disc, w_vc, w_tr, timing) -> tuple[ConicSolution, Variables]:
+    t0 = time.perf_counter()
     program, var = _subproblem(problem, ref, disc, w_vc, w_tr)
-    return solve(program), var
+    timing["assembly"] += time.perf_counter() - t0
+    sol = solve(program)
+    timing["assembly"] += sol.assembly_time_s
+    timing["solver"] += sol.solve_time_s
+    return sol, var
