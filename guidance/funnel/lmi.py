@@ -370,6 +370,7 @@ class FunnelSDP:
         self.Tq = Tq
         self.direct_method = "faer"
         self.chordal = False
+        self.on_retry = None
 
     # ------------------------------------------------------------------ data for one solve
 
@@ -415,6 +416,8 @@ class FunnelSDP:
             status = str(sol.status)
             if status in ("NumericalError", "InsufficientProgress"):
                 # retry once with the sequential LDL and stronger regularisation
+                if self.on_retry is not None:
+                    self.on_retry(f"{status} after {sol.iterations} its; retrying with qdldl")
                 st.direct_solve_method = "qdldl"
                 st.static_regularization_constant = 1e-7
                 sol = clarabel.DefaultSolver(P, self.q, A, b, self.cones, st).solve()

@@ -2,12 +2,15 @@
 
 1. Q_max, R_max at every node (3.59), (3.62); scaling from them.
 2. γ = 0: solve (3.77) → Q_0, Y_0, which gives the first gain K_0 = Y_0 Q_0⁻¹.
-3. Iterate: γ by sampling (3.72)-(3.73) over the region ε(Q_max,i) with the latest gain; solve
-   (3.77) with Q ⪯ Q_max,i (so the funnel stays where γ was estimated); fill ratio κ at t_0
-   (3.79); stop when κ ≥ κ_tol, else contract the region by ζ (3.80).
-   Deviation from Algorithm 1: the region starts at the feasible ellipsoids Q_max,1 = Q_max, not
-   at Q_0. Q_0 maximises the entry alone, so its LMIs are active along the whole trajectory and
-   {Q ⪯ Q_0} leaves no room once γ > 0 (the solver stalls on a nearly infeasible problem).
+3. Iterate: γ by sampling (3.72)-(3.73) over the region ε(Q_max,i) with K = Y_max,i Q_max,i⁻¹
+   (Q_max,1 = Q_0, Y_max,1 = Y_0); solve (3.77); fill ratio κ at t_0 (3.79) against the region;
+   stop when κ ≥ κ_tol and γ is valid, else contract the region by ζ (3.80).
+   Deviation from Algorithm 1: the SDP keeps the feasibility bound Q ⪯ Q_max instead of
+   Q ⪯ Q_max,i. Q_0 maximises the entry alone, so its LMIs are active along the whole trajectory
+   and {Q ⪯ Q_0} leaves no room once γ > 0 (the solver stalls on a nearly infeasible problem).
+   Instead, validity is checked directly: after every solve γ is re-sampled on the new funnel
+   with its own gain; if it exceeds the γ used anywhere, the next iteration samples on that
+   funnel (and never uses less than the re-sampled γ), so the returned funnel's γ covers it.
 4. Robust variant (thesis §4.2.3): one more solve with the invariance condition (3.86), the
    γ of the converged iteration and the scenario's disturbance bounds.
 5. Certificate: every LMI re-assembled and checked (:mod:`guidance.funnel.certificate`), and γ
@@ -183,6 +186,7 @@ def synthesize_funnel(
     sdp = FunnelSDP(t, Ah, Bh, Rh, ch, s.alpha, objective=objective, w_q0=s.w_q0, w_q=s.w_q,
                     margin=s.lmi_margin, L_u=L_u)
     timings["build_s"] = time.perf_counter() - tb
+    sdp.on_retry = lambda msg: say(f"funnel: clarabel {msg}")
     size = sdp.size
     say(f"funnel: N = {N} nodes, {size['lmis']} invariance LMIs of {size['lmi_size']}x"
         f"{size['lmi_size']}, {size['variables']} variables, {size['rows']} cone rows "
@@ -208,32 +212,43 @@ def synthesize_funnel(
                      margin=s.lmi_margin, L_u=L_u, with_channels=False)
     sol = sdp0.solve(gamma, Qmax_h, solver=inner)
     record(0, sol, fill_ratio(sol.Q[0], Qmax_h[0]), gamma, 0.0, sdp0.size)
-    # Sampling region (Q_max,i, Y_max,i): starts at the feasible ellipsoids with the γ = 0 gain.
-    Qb = Qmax_h.copy()
-    K_prev = np.linalg.solve(sol.Q, np.swapaxes(sol.Y, -1, -2)).swapaxes(-1, -2)
+    # Sampling region (Q_max,1, Y_max,1) = (Q_0, Y_0) as in Algorithm 1.
+    Qb, Yb = sol.Q.copy(), sol.Y.copy()
     converged = False
-    last = sol
+    last, last_post = sol, None
     for it in range(1, s.max_iterations + 1):
         say(f"funnel: iteration {it}: sampling gamma ({s.samples_per_node} samples x {N} nodes) ...")
         tg = time.perf_counter()
-        est = estimate_gamma(ref, Qb, K_prev @ Qb, A, B, scaling, ch, p, s.samples_per_node,
+        est = estimate_gamma(ref, Qb, Yb, A, B, scaling, ch, p, s.samples_per_node,
                              np.random.default_rng([seed, it]), input_mask=mask)
+        gamma_it = est.gamma if last_post is None else np.maximum(est.gamma, last_post)
         g_time = time.perf_counter() - tg
-        gamma = est.gamma
-        say(f"funnel: gamma per node {np.array2string(gamma, precision=3)}")
-        say(f"funnel: iteration {it}: gamma max {gamma.max():.4g} (|v| max {est.residual_max:.1e}),"
-            f" solving SDP ...")
-        sol = sdp.solve(gamma, Qb, solver=inner)
+        say(f"funnel: iteration {it}: gamma max {gamma_it.max():.4g} (|v| max "
+            f"{est.residual_max:.1e}), solving SDP ...")
+        sol = sdp.solve(gamma_it, Qmax_h, solver=inner)
         kappa = fill_ratio(sol.Q[0], Qb[0])
-        record(it, sol, kappa, gamma, g_time)
+        gamma = gamma_it
         last = sol
-        K_prev = np.linalg.solve(sol.Q, np.swapaxes(sol.Y, -1, -2)).swapaxes(-1, -2)
-        if kappa >= s.kappa_tol:
+        # validity: γ re-sampled on the new funnel with its own gain must not exceed γ used
+        post = estimate_gamma(ref, sol.Q, sol.Y, A, B, scaling, ch, p, s.samples_per_node,
+                              np.random.default_rng([seed, 1000 + it]), input_mask=mask).gamma
+        g_time = time.perf_counter() - tg - sol.solve_time_s
+        record(it, sol, kappa, gamma, g_time)
+        valid = bool(np.all(post <= gamma))
+        say(f"funnel: iteration {it}: gamma on the new funnel / gamma used: max "
+            f"{np.max(post / gamma):.3f} ({'valid' if valid else 'NOT valid'})")
+        if valid and kappa >= s.kappa_tol:
             converged = True
             break
+        if not valid:
+            # the funnel left the sampled region: sample on the funnel itself next time
+            last_post = post
+            Qb, Yb = sol.Q.copy(), sol.Y.copy()
+            continue
+        last_post = None
         zeta = contraction(kappa, s.zeta_min, s.width)
         say(f"funnel: kappa {kappa:.3f} < {s.kappa_tol}: contracting the region by zeta = {zeta:.3f}")
-        Qb = zeta * Qb
+        Qb, Yb = zeta * Qb, zeta * Yb
 
     final = last
     dist = None
@@ -247,7 +262,7 @@ def synthesize_funnel(
                          disturbance=dist, lambda_w=s.lambda_w, margin=s.lmi_margin, L_u=L_u)
         timings["build_robust_s"] = time.perf_counter() - tb
         try:
-            final = rsdp.solve(gamma, Qb, solver="clarabel")
+            final = rsdp.solve(gamma, Qmax_h, solver="clarabel")
         except FunnelInfeasible as exc:
             raise FunnelInfeasible(
                 "robust funnel (3.86) infeasible for disturbance bounds "
@@ -256,11 +271,11 @@ def synthesize_funnel(
         record(len(rows), final, fill_ratio(final.Q[0], Qb[0]), gamma, 0.0)
     elif final.solver != "clarabel":
         say("funnel: final accurate solve (clarabel) ...")
-        final = sdp.solve(gamma, Qb, solver="clarabel")
+        final = sdp.solve(gamma, Qmax_h, solver="clarabel")
         record(len(rows), final, fill_ratio(final.Q[0], Qb[0]), gamma, 0.0)
 
     tc = time.perf_counter()
-    mats = lmi_matrices(t, final.Q, final.Y, final.nu, gamma, Ah, Bh, Rh, Qb, ch, s.alpha,
+    mats = lmi_matrices(t, final.Q, final.Y, final.nu, gamma, Ah, Bh, Rh, Qmax_h, ch, s.alpha,
                         L_u=L_u, disturbance=dist, lambda_w=s.lambda_w)
     cert = check_certificate(mats, s.certificate_tol)
     timings["certificate_s"] = time.perf_counter() - tc

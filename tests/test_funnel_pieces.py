@@ -1,0 +1,134 @@
+"""Funnel synthesis building blocks: channels (3.39)-(3.42), feasible ellipsoids (3.59), the
+closed-form inner problem (3.73), PSD vectorisation, the SDP on a small problem and the
+independent certificate check."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from guidance.dynamics import NU, NX, dynamics, jacobians
+from guidance.funnel.certificate import check_certificate, lmi_matrices
+from guidance.funnel.channels import channel_matrices, selector_matrices
+from guidance.funnel.feasible import box_ellipsoid, max_volume_ellipsoid
+from guidance.funnel.lipschitz import gamma_star
+from guidance.funnel.lmi import FunnelSDP, smat, svec
+from guidance.funnel.synthesis import contraction, fill_ratio
+from guidance.params import Environment, Vehicle, model_params
+
+
+def test_nine_channels_and_compression():
+    C, D, E = selector_matrices()
+    assert C.shape == (25, NX) and D.shape == (25, NU) and E.shape == (NX, 25)
+    ch = channel_matrices()
+    np.testing.assert_allclose(ch.E_c @ ch.E_c.T, E @ E.T, atol=1e-12)
+    CD = np.hstack([C, D])
+    np.testing.assert_allclose(ch.L.T @ ch.L, CD.T @ CD, atol=1e-12)
+    # LMI kept small: 13 + rank L = 26 rows instead of 13 + 25 + 25
+    assert ch.L.shape[0] == 13 and ch.E_c.shape[1] == 10
+    # position rows carry no channel (they are linear), every other row does
+    rows = np.abs(E).sum(axis=1)
+    assert np.all(rows[1:4] == 0) and np.all(rows[[0, *range(4, 13)]] > 0)
+
+
+def test_remainder_lies_in_range_of_E_and_closed_form_is_min_norm():
+    """r = f(x̄+η, ū+ξ) - f - Aη - Bξ is carried exactly by the channels (v = 0), and the
+    closed-form Δ = p qᵀ/||q||² meets E Δ q = r with ||Δ||₂ = Γ*."""
+    p = model_params(Vehicle(), Environment())
+    rng = np.random.default_rng(3)
+    x = np.array([40000, 50, 10, 200, -5, 1, -12, 0.1, -0.05, 0.2, 0.01, -0.02, 0.03])
+    u = np.array([2e4, -1e4, 4e5, 100, -200, 50])
+    A, B = jacobians(x, u, p)
+    ch = channel_matrices()
+    eta = rng.normal(size=(50, NX)) * np.array([50, 10, 10, 10, 2, 2, 2, .1, .1, .1, .05, .05, .05])
+    xi = rng.normal(size=(50, NU)) * np.array([1e4, 1e4, 1e4, 300, 300, 300])
+    r = dynamics(x + eta, u + xi, p) - dynamics(x, u, p) - eta @ A.T - xi @ B.T
+    g, v = gamma_star(r, np.hstack([eta, xi]), ch)
+    assert v.max() <= 1e-9 * np.abs(r).max()
+    C, D, E = ch.C, ch.D, ch.E
+    for k in range(5):
+        q = C @ eta[k] + D @ xi[k]
+        pk = np.linalg.pinv(E) @ r[k]
+        Delta = np.outer(pk, q) / (q @ q)
+        np.testing.assert_allclose(E @ Delta @ q, r[k], rtol=1e-8, atol=1e-8 * np.abs(r[k]).max())
+        assert np.linalg.norm(Delta, 2) == pytest.approx(g[k], rel=1e-9)
+        # any other Δ solving the constraint is not smaller (min-norm p)
+        other = pk + (np.eye(25) - np.linalg.pinv(E) @ E) @ rng.normal(size=25)
+        assert np.linalg.norm(other) >= np.linalg.norm(pk) - 1e-12
+
+
+def test_box_ellipsoid_is_the_log_det_solution():
+    rng = np.random.default_rng(0)
+    n = 4
+    lo, hi = -rng.uniform(1, 3, n), rng.uniform(1, 3, n)
+    c = rng.uniform(-0.5, 0.5, n)
+    a = np.vstack([np.eye(n), -np.eye(n)])
+    b = np.concatenate([hi, -lo])
+    Q_ld = max_volume_ellipsoid(a, b, c)
+    Q_cf = box_ellipsoid(lo, hi, c)
+    np.testing.assert_allclose(Q_ld, Q_cf, rtol=2e-4, atol=2e-5)
+    # the ellipsoid touches, but does not cross, the nearer faces
+    ext = np.sqrt(np.diag(Q_cf))
+    assert np.all(c + ext <= hi + 1e-12) and np.all(c - ext >= lo - 1e-12)
+
+
+def test_svec_roundtrip_and_clarabel_convention():
+    import clarabel
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(1)
+    M = rng.normal(size=(5, 5))
+    M = M + M.T
+    np.testing.assert_allclose(smat(svec(M), 5), M)
+    assert svec(M) @ svec(M) == pytest.approx(np.trace(M @ M))  # isometry
+    # min <C, X> s.t. X ⪰ 0, tr X = 1  ->  smallest eigenvalue of C
+    n, T = 5, 15
+    A = sp.vstack([sp.csc_matrix(svec(np.eye(n))[None, :]), -sp.eye(T)]).tocsc()
+    b = np.concatenate([[1.0], np.zeros(T)])
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    sol = clarabel.DefaultSolver(sp.csc_matrix((T, T)), svec(M), A, b,
+                                 [clarabel.ZeroConeT(1), clarabel.PSDTriangleConeT(n)], s).solve()
+    assert sol.obj_val == pytest.approx(np.linalg.eigvalsh(M)[0], abs=1e-7)
+
+
+def test_contraction_and_fill_ratio():
+    assert contraction(0.5, 0.6, 15.0) == pytest.approx(0.8)
+    assert contraction(0.0, 0.6, 15.0) == pytest.approx(0.6, abs=1e-3)
+    Q = np.diag([1.0, 0.0625])
+    assert fill_ratio(Q, np.eye(2)) == pytest.approx(0.5)
+
+
+def _small_problem(N=4):
+    """A stable LTI-like system in scaled units on N nodes."""
+    rng = np.random.default_rng(5)
+    n, m = NX, NU
+    A0 = -0.2 * np.eye(n) + 0.05 * rng.normal(size=(n, n))
+    B0 = 0.3 * rng.normal(size=(n, m))
+    A = np.repeat(A0[None], N, 0)
+    B = np.repeat(B0[None], N, 0)
+    t = np.linspace(0.0, 3.0, N)
+    R = np.repeat(np.eye(m)[None], N, 0)
+    Qb = np.repeat(np.eye(n)[None], N, 0)
+    return t, A, B, R, Qb
+
+
+@pytest.mark.parametrize("objective", ["original", "balanced"])
+def test_sdp_solution_passes_independent_certificate(objective):
+    t, A, B, R, Qb = _small_problem()
+    ch = channel_matrices()
+    gamma = np.full(len(t), 0.05)
+    sdp = FunnelSDP(t, A, B, R, ch, 0.05, objective=objective)
+    sol = sdp.solve(gamma, Qb)
+    assert sol.status == "Solved"
+    mats = lmi_matrices(t, sol.Q, sol.Y, sol.nu, gamma, A, B, R, Qb, ch, 0.05)
+    cert = check_certificate(mats)
+    assert cert.passed, (cert.worst_margin, cert.worst_constraint)
+    # the certificate is not vacuous: a funnel growing too fast breaks an invariance LMI
+    Q_bad = sol.Q.copy()
+    Q_bad[1:] *= 0.2
+    bad = check_certificate(lmi_matrices(t, Q_bad, sol.Y, sol.nu, gamma, A, B, R, Qb, ch, 0.05))
+    assert not bad.passed and ("node" in bad.worst_constraint or "cross" in bad.worst_constraint)
+    # and a larger γ makes the problem tighter (smaller entry)
+    sol2 = sdp.solve(gamma * 4, Qb)
+    assert np.linalg.slogdet(sol2.Q[0])[1] < np.linalg.slogdet(sol.Q[0])[1]

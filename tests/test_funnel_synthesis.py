@@ -1,0 +1,159 @@
+"""Funnel synthesis end to end on a short thesis case, and invariance checked by simulation.
+
+One synthesis per test session (session fixture): the thesis scenario with ``planner.nodes = 8``
+and 50 samples per node keeps Algorithm 1 to well under a minute on 2 cores; the full N = 30
+case is measured by ``tools/bench_funnel.py``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from guidance.dynamics import dynamics
+from pdgsim.controllers import make_controller
+from pdgsim.errors import JobFailed
+from pdgsim.funnelplan import add_funnel, synthesize_for_plan
+from pdgsim.planfile import load_plan, save_plan
+from pdgsim.planning import plan_scenario
+from pdgsim.plants import make_plant
+from pdgsim.runner import simulate
+from pdgsim.scenario import load_scenario
+
+SCENARIO = "scenarios/thesis.toml"
+SMALL = ["planner.nodes=8", "funnel.samples_per_node=50"]
+
+
+@pytest.fixture(scope="session")
+def small_case():
+    scenario = load_scenario(SCENARIO, SMALL)
+    plan = plan_scenario(scenario)
+    assert plan.converged
+    result = synthesize_for_plan(plan, scenario, verbose=False)
+    import dataclasses
+
+    funnel = dataclasses.replace(plan, Q=result.Q, Y=result.Y, K=result.K, alpha=result.alpha,
+                                 gamma=result.gamma, funnel_time_s=result.time_s)
+    return scenario, funnel, result
+
+
+def test_certificate_and_plan_fields(small_case, tmp_path):
+    scenario, plan, res = small_case
+    assert res.certificate.passed, (res.certificate.worst_margin, res.certificate.worst_constraint)
+    assert res.certificate.worst_margin >= -1e-7
+    N = len(plan.t)
+    assert plan.Q.shape == (N, 13, 13) and plan.Y.shape == (N, 6, 13) and plan.K.shape == (N, 6, 13)
+    for i in range(N):
+        np.testing.assert_allclose(plan.K[i] @ plan.Q[i], plan.Y[i], rtol=1e-8,
+                                   atol=1e-8 * np.abs(plan.Y[i]).max())
+        # feasibility (3.63): Q ⪯ Q_max and K Q Kᵀ ⪯ R_max, up to solver tolerance
+        d = np.sqrt(np.diag(res.Q_max[i]))
+        assert np.linalg.eigvalsh((res.Q_max[i] - plan.Q[i]) / np.outer(d, d))[0] > -1e-6
+        KQK = plan.K[i] @ plan.Q[i] @ plan.K[i].T
+        e = np.sqrt(np.diag(res.R_max[i]))
+        assert np.linalg.eigvalsh((res.R_max[i] - KQK) / np.outer(e, e))[0] > -1e-6
+    assert np.all(plan.gamma > 0)
+    path = tmp_path / "plan.npz"
+    save_plan(plan, path)
+    back = load_plan(path)
+    np.testing.assert_array_equal(back.Q, plan.Q)
+    assert back.alpha == pytest.approx(0.05) and back.funnel_time_s > 0
+
+
+class _Recorder:
+    """Wraps a controller and keeps (t, V, u) of every update."""
+
+    def __init__(self, inner):
+        self.inner, self.name, self.log = inner, inner.name, []
+
+    def update(self, t, x):
+        upd = self.inner.update(t, x)
+        self.log.append((t, upd.V, np.asarray(upd.u), np.asarray(x)))
+        return upd
+
+
+def _boundary_states(plan, count, rng, scale=0.95):
+    L = np.linalg.cholesky(plan.Q[0])
+    s = rng.standard_normal((count, 13))
+    s /= np.linalg.norm(s, axis=1, keepdims=True)
+    return plan.x[0] + scale * s @ L.T
+
+
+def _landed(scenario, x):
+    r_goal = np.asarray(scenario.target.position)
+    v_goal = np.asarray(scenario.target.velocity)
+    return (np.linalg.norm(x[1:4] - r_goal) <= 4.0 and np.all(np.abs(x[4:7] - v_goal) <= 1.0)
+            and np.all(np.abs(np.degrees(x[7:10])) <= 2.0) and np.all(np.abs(x[10:13]) <= 0.02))
+
+
+def test_invariance_by_simulation(small_case):
+    """Initial states on 0.95x the entry boundary, nonlinear model, no disturbances: V ≤ 1 at
+    every sample, Table 4.2 constraints hold, and every run lands (thesis Fig. 4.20, §4.5)."""
+    scenario, plan, _ = small_case
+    c = scenario.constraints
+    rng = np.random.default_rng([scenario.seed, 77])
+    for x0 in _boundary_states(plan, 6, rng):
+        ctrl = _Recorder(make_controller("funnel", plan, scenario))
+        plant = make_plant("analytic", scenario)
+        res = simulate(scenario, plan, ctrl, plant, None, x0=x0)
+        assert res.reason == "plan_end"
+        V = np.array([v for _, v, _, _ in ctrl.log])
+        assert V[0] == pytest.approx(0.95**2, rel=1e-6)
+        assert V.max() <= 1.0
+        U = np.array([u for *_, u, _ in ctrl.log])
+        X = np.array([x for *_, x in ctrl.log])
+        thrust = np.linalg.norm(U[:, :3], axis=1)
+        assert thrust.min() >= c.thrust_min - 1e-6 and thrust.max() <= c.thrust_max + 1e-6
+        assert np.all(np.abs(U[:, 3:]) <= c.torque_max + 1e-9)
+        gimbal = np.degrees(np.arctan2(np.linalg.norm(U[:, :2], axis=1), U[:, 2]))
+        assert gimbal.max() <= c.gimbal_max_deg + 1e-9
+        assert np.linalg.norm(X[:, 4:7], axis=1).max() <= c.speed_max
+        tilt = np.degrees(np.arccos(np.cos(X[:, 7]) * np.cos(X[:, 8])))
+        assert tilt.max() <= c.tilt_max_deg
+        assert np.abs(X[:, 10:13]).max() <= math.radians(c.omega_max_deg)
+        assert _landed(scenario, res.x_final), res.x_final
+
+
+def test_controller_law_and_saturation(small_case):
+    scenario, plan, _ = small_case
+    ctrl = make_controller("funnel", plan, scenario)
+    on_ref = ctrl.update(0.0, plan.x[0])
+    assert on_ref.V == pytest.approx(0.0, abs=1e-12) and on_ref.events == ()
+    eta = 0.3 * np.linalg.cholesky(plan.Q[0]) @ np.eye(13)[4]
+    upd = ctrl.update(0.0, plan.x[0] + eta)
+    np.testing.assert_allclose(upd.u - on_ref.u, plan.K[0] @ eta, rtol=1e-9, atol=1e-6)
+    assert upd.V == pytest.approx(eta @ np.linalg.solve(plan.Q[0], eta), rel=1e-9)
+    far = plan.x[0].copy()
+    far[4:7] += [0.0, 0.0, -400.0]  # a huge velocity error asks for more than F_max
+    sat = ctrl.update(0.0, far)
+    assert sat.events == ("saturation",) and sat.status == "saturated"
+    assert np.linalg.norm(sat.u[:3]) <= scenario.constraints.thrust_max * (1 + 1e-12)
+
+
+def test_robust_variant_infeasible_at_full_bounds_is_a_clean_failure():
+    """Thesis §4.2.3: (3.86) at the full disturbance bounds has no solution; the synthesis says
+    so with JobFailed instead of crashing."""
+    scenario = load_scenario(SCENARIO, ["planner.nodes=5", "funnel.samples_per_node=20",
+                                        'funnel.variant="robust"', "funnel.max_iterations=1"])
+    plan = plan_scenario(scenario)
+    with pytest.raises(JobFailed, match="infeasible"):
+        add_funnel(plan, scenario, verbose=False)
+
+
+def test_cli_plan_funnel_writes_fields_and_prints_iteration_table(tmp_path, capsys):
+    from pdgsim.cli import main
+
+    out = tmp_path / "plan.npz"
+    code = main(["plan", SCENARIO, "--set", "planner.nodes=5", "--set",
+                 "funnel.samples_per_node=20", "--set", "funnel.max_iterations=1",
+                 "--funnel", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    assert "funnel it 1: clarabel" in text and "kappa" in text and "entry t0: m " in text
+    assert "certificate PASSED" in text
+    plan = load_plan(out)
+    assert plan.has_funnel and plan.gamma.shape == (5,) and plan.funnel_time_s > 0
+    np.testing.assert_allclose(np.einsum("nij,njk->nik", plan.K, plan.Q), plan.Y,
+                               rtol=1e-7, atol=1e-6 * np.abs(plan.Y).max())

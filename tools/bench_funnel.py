@@ -1,0 +1,92 @@
+"""Timing of the funnel synthesis (Algorithm 1) per variant on a scenario's SCvx reference.
+
+    python tools/bench_funnel.py [--scenario scenarios/thesis.toml] [--variants original,balanced,robust]
+                                 [--repeats 1] [--set KEY=VALUE ...]
+
+For each variant: min / median / max over the repeats of the whole synthesis wall time, the
+number of SDP solves, the median SDP time per solve and per solver iteration, the certificate
+margin and the entry projections at t_0 (eq. 4.4). The machine is shared: quote medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed  # noqa: E402
+from guidance.funnel.synthesis import format_projection, synthesize_funnel  # noqa: E402
+from pdgsim.disturbance import disturbance_bounds  # noqa: E402
+from pdgsim.funnelplan import funnel_settings  # noqa: E402
+from pdgsim.planning import plan_scenario  # noqa: E402
+from pdgsim.scenario import load_scenario  # noqa: E402
+
+
+def _stats(values: list[float]) -> str:
+    if not values:
+        return "-"
+    return f"{min(values):7.1f} / {statistics.median(values):7.1f} / {max(values):7.1f}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="scenarios/thesis.toml")
+    ap.add_argument("--variants", default="original,balanced,robust")
+    ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--set", dest="overrides", action="append", default=[])
+    ap.add_argument("--quiet", action="store_true", help="no per-iteration progress")
+    args = ap.parse_args(argv)
+
+    rows = []
+    for variant in args.variants.split(","):
+        scenario = load_scenario(args.scenario, [*args.overrides, f'funnel.variant="{variant}"'])
+        plan = plan_scenario(scenario)
+        settings = funnel_settings(scenario)
+        d = scenario.disturbance
+        bounds = disturbance_bounds(d.bound_translational, d.bound_rotational)
+        totals, sdp_times, per_iter, solves, outcome, proj = [], [], [], [], "", None
+        for rep in range(args.repeats):
+            t0 = time.perf_counter()
+            try:
+                res = synthesize_funnel(
+                    plan.t, plan.x, plan.u, scenario.vehicle, scenario.environment,
+                    scenario.constraints, settings, disturbance_bounds=bounds,
+                    seed=scenario.seed, progress=None if args.quiet else print)
+            except (FunnelInfeasible, FunnelSolveFailed) as exc:
+                totals.append(time.perf_counter() - t0)
+                outcome = f"FAILED: {exc}"
+                continue
+            totals.append(res.time_s)
+            solves.append(len(res.iterations))
+            for it in res.iterations:
+                sdp_times.append(it.solve_time_s)
+                per_iter.append(it.solve_time_s / max(it.solver_iterations, 1))
+            outcome = (f"certificate {'passed' if res.certificate.passed else 'FAILED'} "
+                       f"(worst {res.certificate.worst_margin:.2e}), "
+                       f"{'converged' if res.converged else 'not converged'}")
+            proj = res.entry_projection()
+        rows.append((variant, len(plan.t), totals, solves, sdp_times, per_iter, outcome, proj))
+
+    print()
+    print(f"funnel synthesis on {args.scenario} ({args.repeats} repeat(s)); times in s, "
+          "min / median / max")
+    print(f"{'variant':9s} {'N':>3s} {'total':>25s} {'SDP solves':>10s} {'SDP per solve':>25s} "
+          f"{'s per IPM it':>12s}  outcome")
+    for variant, n, totals, solves, sdp, per_it, outcome, proj in rows:
+        ns = f"{statistics.median(solves):.0f}" if solves else "-"
+        pit = f"{statistics.median(per_it):.2f}" if per_it else "-"
+        print(f"{variant:9s} {n:3d} {_stats(totals):>25s} {ns:>10s} {_stats(sdp):>25s} "
+              f"{pit:>12s}  {outcome}")
+        if proj is not None:
+            print(f"{'':13s}entry t0: {format_projection(proj)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
