@@ -230,7 +230,7 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
     }
     if touchdown is not None or meta.get("plant") == "mujoco":
         metrics["touchdown"] = touchdown
-    funnel = log.topic("/pdg/funnel")
-    if funnel:
-        metrics["max_V"] = float(max(m["V"] for m in funnel))
+    funnel = [m["V"] for m in log.topic("/pdg/funnel") if m["t"] < t[i] + 1e-9]
+    if funnel:  # over the flight, like the constraints
+        metrics["max_V"] = float(max(funnel))
     return metrics
