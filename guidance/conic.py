@@ -92,37 +92,79 @@ class ConicProgram:
         idx = np.ravel(np.asarray(idx, dtype=np.int64))
         self.q_terms.append((idx, np.broadcast_to(np.asarray(coef, float), idx.shape)))
 
-    def standard_form(self):
-        """Clarabel data ``(P, q, A, b, cones)``; P upper triangular CSC, A CSC."""
+    def triplets(self):
+        """Raw data: P diagonal (n,), q (n,), A as COO (rows, cols, vals), b, cone layout.
+
+        The cone layout is a tuple of (cone, rows, dim) per block; it and (rows, cols) depend
+        only on the structure of the program, not on its coefficients.
+        """
         n = self.n
         pd = np.zeros(n)
         for idx, w in self.p_diag:
             np.add.at(pd, idx, 2.0 * w)
-        P = sp.diags(pd, format="csc")
         q = np.zeros(n)
         for idx, c in self.q_terms:
             np.add.at(q, idx, c)
-        rows, cols, vals, b, cones = [], [], [], [], []
+        rows, cols, vals, b, layout = [], [], [], [], []
         row0 = 0
         for blk in self.blocks:
             m, t = blk.idx.shape
-            r = np.broadcast_to(np.arange(row0, row0 + m)[:, None], (m, t))
             keep = blk.idx >= 0
-            rows.append(r[keep])
+            rows.append(np.broadcast_to(np.arange(row0, row0 + m)[:, None], (m, t))[keep])
             cols.append(blk.idx[keep])
             vals.append(-blk.coef[keep])
             b.append(blk.const)
-            if blk.cone == ZERO:
-                cones.append(clarabel.ZeroConeT(m))
-            elif blk.cone == NONNEG:
-                cones.append(clarabel.NonnegativeConeT(m))
-            else:
-                cones.extend(clarabel.SecondOrderConeT(blk.dim) for _ in range(m // blk.dim))
+            layout.append((blk.cone, m, blk.dim))
             row0 += m
-        A = sp.csc_matrix(
-            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(row0, n)
-        )
-        return P, q, A, np.concatenate(b), cones
+        return (pd, q, np.concatenate(rows), np.concatenate(cols), np.concatenate(vals),
+                np.concatenate(b), tuple(layout))
+
+    def standard_form(self):
+        """Clarabel data ``(P, q, A, b, cones)``; P diagonal CSC (upper triangular), A CSC."""
+        pd, q, rows, cols, vals, b, layout = self.triplets()
+        pattern = _CscPattern(rows, cols, b.size, self.n)
+        return _diag_csc(pd), q, pattern.matrix(vals), b, _cones(layout)
+
+
+def _diag_csc(d: np.ndarray) -> sp.csc_matrix:
+    """Diagonal CSC matrix keeping every diagonal entry (zeros included: fixed structure)."""
+    n = d.size
+    return sp.csc_matrix((d, np.arange(n), np.arange(n + 1)), shape=(n, n))
+
+
+def _cones(layout) -> list:
+    cones = []
+    for cone, m, dim in layout:
+        if cone == ZERO:
+            cones.append(clarabel.ZeroConeT(m))
+        elif cone == NONNEG:
+            cones.append(clarabel.NonnegativeConeT(m))
+        else:
+            cones.extend(clarabel.SecondOrderConeT(dim) for _ in range(m // dim))
+    return cones
+
+
+class _CscPattern:
+    """COO → CSC map of one sparsity pattern; duplicates are summed, explicit zeros kept."""
+
+    def __init__(self, rows: np.ndarray, cols: np.ndarray, m: int, n: int):
+        self.rows, self.cols, self.shape = rows, cols, (m, n)
+        self.order = np.lexsort((rows, cols))
+        key = cols[self.order].astype(np.int64) * m + rows[self.order]
+        uniq, self.inverse = np.unique(key, return_inverse=True)
+        self.nnz = uniq.size
+        self.indices = (uniq % m).astype(np.int64)
+        self.indptr = np.searchsorted(uniq // m, np.arange(n + 1)).astype(np.int64)
+
+    def same(self, rows: np.ndarray, cols: np.ndarray) -> bool:
+        return (rows.size == self.rows.size and np.array_equal(cols, self.cols)
+                and np.array_equal(rows, self.rows))
+
+    def data(self, vals: np.ndarray) -> np.ndarray:
+        return np.bincount(self.inverse, weights=vals[self.order], minlength=self.nnz)
+
+    def matrix(self, vals: np.ndarray) -> sp.csc_matrix:
+        return sp.csc_matrix((self.data(vals), self.indices, self.indptr), shape=self.shape)
 
 
 @dataclass(frozen=True)
@@ -141,15 +183,55 @@ class ConicSolution:
 
 
 def default_settings(verbose: bool = False) -> clarabel.DefaultSettings:
-    """Clarabel settings used for the SCvx subproblems (defaults, quiet, single thread)."""
+    """Clarabel settings used for the SCvx subproblems: defaults, quiet, and data updates
+    allowed (no presolve, structural zeros kept)."""
     settings = clarabel.DefaultSettings()
     settings.verbose = verbose
     settings.max_iter = 100
+    settings.presolve_enable = False
+    settings.input_sparse_dropzeros = False
     return settings
 
 
+class ClarabelSession:
+    """A persistent Clarabel solver for a sequence of programs of one structure.
+
+    The first :meth:`solve` builds the solver; later programs with the same variables, rows,
+    terms and cones (as successive SCvx subproblems have) only pass their new coefficients to
+    ``DefaultSolver.update``, which skips the COO → CSC conversion and the solver setup. A
+    program of another structure rebuilds the solver.
+    """
+
+    def __init__(self, settings: clarabel.DefaultSettings | None = None):
+        self.settings = settings or default_settings()
+        self._solver = None
+        self._pattern: _CscPattern | None = None
+        self._layout = None
+
+    def solve(self, program: ConicProgram) -> ConicSolution:
+        t0 = time.perf_counter()
+        pd, q, rows, cols, vals, b, layout = program.triplets()
+        reuse = (self._solver is not None and layout == self._layout and self._n == program.n
+                 and self._pattern.same(rows, cols))
+        if reuse:
+            data = self._pattern.data(vals)
+            t1 = time.perf_counter()
+            self._solver.update(P=pd, q=q, A=data, b=b)
+        else:
+            self._pattern = _CscPattern(rows, cols, b.size, program.n)
+            self._layout, self._n = layout, program.n
+            A = self._pattern.matrix(vals)
+            cones = _cones(layout)
+            t1 = time.perf_counter()
+            self._solver = clarabel.DefaultSolver(_diag_csc(pd), q, A, b, cones, self.settings)
+        sol = self._solver.solve()
+        t2 = time.perf_counter()
+        status = str(sol.status).split(".")[-1]
+        return ConicSolution(status, np.asarray(sol.x), int(sol.iterations), t2 - t1, t1 - t0)
+
+
 def solve(program: ConicProgram, settings: clarabel.DefaultSettings | None = None) -> ConicSolution:
-    """Solve ``program`` with Clarabel.
+    """Solve ``program`` once with Clarabel (see :class:`ClarabelSession` for sequences).
 
     Returns
     -------
@@ -157,11 +239,4 @@ def solve(program: ConicProgram, settings: clarabel.DefaultSettings | None = Non
         ``status`` is the Clarabel ``SolverStatus`` name (``"Solved"``, ``"PrimalInfeasible"``,
         ``"InsufficientProgress"``, ...).
     """
-    t0 = time.perf_counter()
-    P, q, A, b, cones = program.standard_form()
-    t1 = time.perf_counter()
-    solver = clarabel.DefaultSolver(P, q, A, b, cones, settings or default_settings())
-    sol = solver.solve()
-    t2 = time.perf_counter()
-    status = str(sol.status).split(".")[-1]
-    return ConicSolution(status, np.asarray(sol.x), int(sol.iterations), t2 - t1, t1 - t0)
+    return ClarabelSession(settings).solve(program)

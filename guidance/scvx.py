@@ -40,7 +40,7 @@ from typing import Protocol
 
 import numpy as np
 
-from guidance.conic import NONNEG, ZERO, ConicProgram, ConicSolution, solve
+from guidance.conic import NONNEG, ZERO, ClarabelSession, ConicProgram, ConicSolution
 from guidance.discretize import Discretization, foh_discretize
 
 
@@ -325,6 +325,7 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
     cfg = settings
 
     timing = {"discretize": 0.0, "assembly": 0.0, "solver": 0.0}
+    session = ClarabelSession()  # one solver, updated in place from iteration to iteration
 
     def propagate(traj: Trajectory) -> tuple[Discretization, np.ndarray]:
         t0 = time.perf_counter()
@@ -340,10 +341,10 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
     status, converged, it = "iteration limit", False, 0
     closing = False
     for it in range(1, cfg.max_iterations + 1):
-        sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing)
+        sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, session)
         if not sol.ok and sol.status not in ("PrimalInfeasible", "DualInfeasible"):
             w_tr *= cfg.tr_weight_retry
-            sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing)
+            sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, session)
         if not sol.ok:
             status = f"subproblem {sol.status}"
             history.append(IterationRecord(np.nan, np.nan, defect_max, np.nan, np.nan, np.nan, w_tr,
@@ -403,11 +404,11 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
     return SCvxResult(ref, converged, status, it, time.perf_counter() - t_start, history, timing)
 
 
-def _solve_iteration(problem, ref, disc, w_vc, w_tr, timing) -> tuple[ConicSolution, Variables]:
+def _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, session) -> tuple[ConicSolution, Variables]:
     t0 = time.perf_counter()
     program, var = _subproblem(problem, ref, disc, w_vc, w_tr)
     timing["assembly"] += time.perf_counter() - t0
-    sol = solve(program)
+    sol = session.solve(program)
     timing["assembly"] += sol.assembly_time_s
     timing["solver"] += sol.solve_time_s
     return sol, var
