@@ -117,6 +117,8 @@ def test_mujoco_report_has_touchdown_and_success(logs: dict[str, RunLog]) -> Non
     td = m["touchdown"]
     assert {"vertical_speed", "horizontal_speed", "tilt_deg"} <= set(td)
     assert td.get("upright_after_settle", td.get("upright_at_end")) is True
-    assert m["criterion_state"]["at"] == "plan_end"
+    # the plan ends at touchdown height: the criterion state is at t_f or just before contact
+    assert m["criterion_state"]["at"] in ("plan_end", "touchdown")
+    assert abs(m["criterion_state"]["t"] - float(logs["mujoco"].run["plan_t_final"])) < 0.05
     assert m["success"] is True and run_metrics(logs["analytic"])["success"] is True
     assert m["end"]["reason"] in ("settled", "plan_end")
