@@ -9,44 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 
-def _r1(a: np.ndarray) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, s], -1), np.stack([z, -s, c], -1)], -2)
-
-
-def _r2(a: np.ndarray) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([c, z, -s], -1), np.stack([z, o, z], -1), np.stack([s, z, c], -1)], -2)
-
-
-def _r3(a: np.ndarray) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([c, s, z], -1), np.stack([-s, c, z], -1), np.stack([z, z, o], -1)], -2)
-
-
-def _dr1(a: np.ndarray) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    z = np.zeros_like(a)
-    return np.stack([np.stack([z, z, z], -1), np.stack([z, -s, c], -1), np.stack([z, -c, -s], -1)], -2)
-
-
-def _dr2(a: np.ndarray) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    z = np.zeros_like(a)
-    return np.stack([np.stack([-s, z, -c], -1), np.stack([z, z, z], -1), np.stack([c, z, -s], -1)], -2)
-
-
-def _dr3(a: np.ndarray) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    z = np.zeros_like(a)
-    return np.stack([np.stack([-s, c, z], -1), np.stack([-c, -s, z], -1), np.stack([z, z, z], -1)], -2)
-
-
 def dcm_body_from_inertial(euler: np.ndarray) -> np.ndarray:
-    """C_{B←I}(Θ) = R1(φ) R2(θ) R3(ψ), eq. (3.2).
+    """C_{B←I}(Θ) = R1(φ) R2(θ) R3(ψ), eq. (3.2), multiplied out.
 
     Parameters
     ----------
@@ -58,7 +22,20 @@ def dcm_body_from_inertial(euler: np.ndarray) -> np.ndarray:
     ndarray, shape (..., 3, 3)
     """
     euler = np.asarray(euler, dtype=float)
-    return _r1(euler[..., 0]) @ _r2(euler[..., 1]) @ _r3(euler[..., 2])
+    s, c = np.sin(euler), np.cos(euler)
+    sp, st, ss = s[..., 0], s[..., 1], s[..., 2]
+    cp, ct, cs = c[..., 0], c[..., 1], c[..., 2]
+    out = np.empty(euler.shape[:-1] + (3, 3))
+    out[..., 0, 0] = ct * cs
+    out[..., 0, 1] = ct * ss
+    out[..., 0, 2] = -st
+    out[..., 1, 0] = sp * st * cs - cp * ss
+    out[..., 1, 1] = sp * st * ss + cp * cs
+    out[..., 1, 2] = sp * ct
+    out[..., 2, 0] = cp * st * cs + sp * ss
+    out[..., 2, 1] = cp * st * ss - sp * cs
+    out[..., 2, 2] = cp * ct
+    return out
 
 
 def dcm_body_from_inertial_jac(euler: np.ndarray) -> np.ndarray:
@@ -70,11 +47,35 @@ def dcm_body_from_inertial_jac(euler: np.ndarray) -> np.ndarray:
         ``out[..., :, :, j]`` is the derivative with respect to Θ_j.
     """
     euler = np.asarray(euler, dtype=float)
-    r1, r2, r3 = _r1(euler[..., 0]), _r2(euler[..., 1]), _r3(euler[..., 2])
-    d1 = _dr1(euler[..., 0]) @ r2 @ r3
-    d2 = r1 @ _dr2(euler[..., 1]) @ r3
-    d3 = r1 @ r2 @ _dr3(euler[..., 2])
-    return np.stack([d1, d2, d3], -1)
+    s, c = np.sin(euler), np.cos(euler)
+    sp, st, ss = s[..., 0], s[..., 1], s[..., 2]
+    cp, ct, cs = c[..., 0], c[..., 1], c[..., 2]
+    out = np.zeros(euler.shape[:-1] + (3, 3, 3))
+    # d/dφ: row 0 vanishes, row 1 becomes row 2 of C, row 2 becomes -row 1
+    out[..., 1, 0, 0] = cp * st * cs + sp * ss
+    out[..., 1, 1, 0] = cp * st * ss - sp * cs
+    out[..., 1, 2, 0] = cp * ct
+    out[..., 2, 0, 0] = -sp * st * cs + cp * ss
+    out[..., 2, 1, 0] = -sp * st * ss - cp * cs
+    out[..., 2, 2, 0] = -sp * ct
+    # d/dθ
+    out[..., 0, 0, 1] = -st * cs
+    out[..., 0, 1, 1] = -st * ss
+    out[..., 0, 2, 1] = -ct
+    out[..., 1, 0, 1] = sp * ct * cs
+    out[..., 1, 1, 1] = sp * ct * ss
+    out[..., 1, 2, 1] = -sp * st
+    out[..., 2, 0, 1] = cp * ct * cs
+    out[..., 2, 1, 1] = cp * ct * ss
+    out[..., 2, 2, 1] = -cp * st
+    # d/dψ: column 2 vanishes
+    out[..., 0, 0, 2] = -ct * ss
+    out[..., 0, 1, 2] = ct * cs
+    out[..., 1, 0, 2] = -sp * st * ss - cp * cs
+    out[..., 1, 1, 2] = sp * st * cs - cp * ss
+    out[..., 2, 0, 2] = -cp * st * ss + sp * cs
+    out[..., 2, 1, 2] = cp * st * cs + sp * ss
+    return out
 
 
 def euler_rates_matrix(euler: np.ndarray) -> np.ndarray:
@@ -90,33 +91,39 @@ def euler_rates_matrix(euler: np.ndarray) -> np.ndarray:
     """
     euler = np.asarray(euler, dtype=float)
     sp, cp = np.sin(euler[..., 0]), np.cos(euler[..., 0])
-    tt, sec = np.tan(euler[..., 1]), 1.0 / np.cos(euler[..., 1])
-    o, z = np.ones_like(sp), np.zeros_like(sp)
-    return np.stack(
-        [
-            np.stack([o, sp * tt, cp * tt], -1),
-            np.stack([z, cp, -sp], -1),
-            np.stack([z, sp * sec, cp * sec], -1),
-        ],
-        -2,
-    )
+    ct = np.cos(euler[..., 1])
+    tt, sec = np.sin(euler[..., 1]) / ct, 1.0 / ct
+    out = np.zeros(euler.shape[:-1] + (3, 3))
+    out[..., 0, 0] = 1.0
+    out[..., 0, 1] = sp * tt
+    out[..., 0, 2] = cp * tt
+    out[..., 1, 1] = cp
+    out[..., 1, 2] = -sp
+    out[..., 2, 1] = sp * sec
+    out[..., 2, 2] = cp * sec
+    return out
 
 
 def euler_rates_matrix_jac(euler: np.ndarray) -> np.ndarray:
-    """∂Ω/∂Θ_j of eq. (3.8), stacked on the last axis: shape (..., 3, 3, 3)."""
+    """∂Ω/∂Θ_j of eq. (3.8), stacked on the last axis: shape (..., 3, 3, 3) (∂/∂ψ = 0)."""
     euler = np.asarray(euler, dtype=float)
     sp, cp = np.sin(euler[..., 0]), np.cos(euler[..., 0])
-    tt, sec = np.tan(euler[..., 1]), 1.0 / np.cos(euler[..., 1])
-    z = np.zeros_like(sp)
-    d_phi = np.stack(
-        [np.stack([z, cp * tt, -sp * tt], -1), np.stack([z, -sp, -cp], -1),
-         np.stack([z, cp * sec, -sp * sec], -1)], -2)
+    ct = np.cos(euler[..., 1])
+    sec = 1.0 / ct
+    tt = np.sin(euler[..., 1]) * sec
     sec2 = sec * sec
-    d_theta = np.stack(
-        [np.stack([z, sp * sec2, cp * sec2], -1), np.stack([z, z, z], -1),
-         np.stack([z, sp * sec * tt, cp * sec * tt], -1)], -2)
-    d_psi = np.zeros_like(d_phi)
-    return np.stack([d_phi, d_theta, d_psi], -1)
+    out = np.zeros(euler.shape[:-1] + (3, 3, 3))
+    out[..., 0, 1, 0] = cp * tt
+    out[..., 0, 2, 0] = -sp * tt
+    out[..., 1, 1, 0] = -sp
+    out[..., 1, 2, 0] = -cp
+    out[..., 2, 1, 0] = cp * sec
+    out[..., 2, 2, 0] = -sp * sec
+    out[..., 0, 1, 1] = sp * sec2
+    out[..., 0, 2, 1] = cp * sec2
+    out[..., 2, 1, 1] = sp * sec * tt
+    out[..., 2, 2, 1] = cp * sec * tt
+    return out
 
 
 def euler_from_dcm(c_bi: np.ndarray) -> np.ndarray:

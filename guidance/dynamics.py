@@ -28,6 +28,13 @@ F, TAU = slice(0, 3), slice(3, 6)
 _EPS = 1e-9
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b over the last axis (np.cross's argument handling dominates for single vectors)."""
+    a1, a2, a3 = a[..., 0], a[..., 1], a[..., 2]
+    b1, b2, b3 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a2 * b3 - a3 * b2, a3 * b1 - a1 * b3, a1 * b2 - a2 * b1], -1)
+
+
 def _skew(a: np.ndarray) -> np.ndarray:
     """[a]_x such that [a]_x b = a × b, shape (..., 3, 3)."""
     a = np.asarray(a, dtype=float)
@@ -40,6 +47,18 @@ def _skew(a: np.ndarray) -> np.ndarray:
         ],
         -2,
     )
+
+
+def _matvec(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return (a @ b[..., None])[..., 0]
+
+
+def _norm(a: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.sum(a * a, axis=-1))
+
+
+def _drag(v_air: np.ndarray, c_bi: np.ndarray, p: ModelParams) -> np.ndarray:
+    return (-p.k_drag * _norm(v_air))[..., None] * p.C_A * _matvec(c_bi, v_air)
 
 
 def aerodynamic_force(x: np.ndarray, p: ModelParams, wind: np.ndarray | None = None) -> np.ndarray:
@@ -61,9 +80,7 @@ def aerodynamic_force(x: np.ndarray, p: ModelParams, wind: np.ndarray | None = N
     """
     x = np.asarray(x, dtype=float)
     v = x[..., V] if wind is None else x[..., V] - wind
-    c_bi = dcm_body_from_inertial(x[..., TH])
-    speed = np.linalg.norm(v, axis=-1, keepdims=True)
-    return -p.k_drag * speed * p.C_A * np.einsum("...ij,...j->...i", c_bi, v)
+    return _drag(v, dcm_body_from_inertial(x[..., TH]), p)
 
 
 def dynamics(x: np.ndarray, u: np.ndarray, p: ModelParams, w: np.ndarray | None = None) -> np.ndarray:
@@ -89,14 +106,14 @@ def dynamics(x: np.ndarray, u: np.ndarray, p: ModelParams, w: np.ndarray | None 
     th, om = x[..., TH], x[..., W]
     f_b, tau = u[..., F], u[..., TAU]
     c_bi = dcm_body_from_inertial(th)
-    a_b = aerodynamic_force(x, p)
+    a_b = _drag(x[..., V], c_bi, p)
 
     xdot = np.empty(np.broadcast_shapes(x.shape, u.shape[:-1] + (NX,)))
-    xdot[..., M] = -p.alpha * np.linalg.norm(f_b, axis=-1) - p.beta
+    xdot[..., M] = -p.alpha * _norm(f_b) - p.beta
     xdot[..., R] = x[..., V]
-    xdot[..., V] = np.einsum("...ji,...j->...i", c_bi, f_b + a_b) / m[..., None] + p.g
-    xdot[..., TH] = np.einsum("...ij,...j->...i", euler_rates_matrix(th), om)
-    moment = tau + np.cross(p.r_T, f_b) + np.cross(p.r_cp, a_b) - np.cross(om, p.J * om)
+    xdot[..., V] = _matvec(np.swapaxes(c_bi, -1, -2), f_b + a_b) / m[..., None] + p.g
+    xdot[..., TH] = _matvec(euler_rates_matrix(th), om)
+    moment = tau + _cross(p.r_T, f_b) + _cross(p.r_cp, a_b) - _cross(om, p.J * om)
     xdot[..., W] = moment / p.J
     if w is not None:
         xdot = xdot + w
