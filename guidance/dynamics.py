@@ -28,11 +28,12 @@ F, TAU = slice(0, 3), slice(3, 6)
 _EPS = 1e-9
 
 
+_I1, _I2 = [1, 2, 0], [2, 0, 1]
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a × b over the last axis (np.cross's argument handling dominates for single vectors)."""
-    a1, a2, a3 = a[..., 0], a[..., 1], a[..., 2]
-    b1, b2, b3 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a2 * b3 - a3 * b2, a3 * b1 - a1 * b3, a1 * b2 - a2 * b1], -1)
+    return a[..., _I1] * b[..., _I2] - a[..., _I2] * b[..., _I1]
 
 
 def _skew(a: np.ndarray) -> np.ndarray:
@@ -113,7 +114,7 @@ def dynamics(x: np.ndarray, u: np.ndarray, p: ModelParams, w: np.ndarray | None 
     xdot[..., R] = x[..., V]
     xdot[..., V] = _matvec(np.swapaxes(c_bi, -1, -2), f_b + a_b) / m[..., None] + p.g
     xdot[..., TH] = _matvec(euler_rates_matrix(th), om)
-    moment = tau + _cross(p.r_T, f_b) + _cross(p.r_cp, a_b) - _cross(om, p.J * om)
+    moment = tau + _matvec(p.r_T_cross, f_b) + _matvec(p.r_cp_cross, a_b) - _cross(om, p.J * om)
     xdot[..., W] = moment / p.J
     if w is not None:
         xdot = xdot + w
@@ -182,10 +183,9 @@ def jacobians(x: np.ndarray, u: np.ndarray, p: ModelParams) -> tuple[np.ndarray,
 
     # rotational dynamics, eq. (3.8)
     j_inv = (1.0 / p.J)[:, None]
-    r_cp_x = _skew(p.r_cp)
-    A[..., W, V] = j_inv * (r_cp_x @ da_dv)
-    A[..., W, TH] = j_inv * (r_cp_x @ da_dth)
+    A[..., W, V] = j_inv * (p.r_cp_cross @ da_dv)
+    A[..., W, TH] = j_inv * (p.r_cp_cross @ da_dth)
     A[..., W, W] = -j_inv * (_skew(om) * p.J - _skew(p.J * om))
-    B[..., W, F] = j_inv * _skew(p.r_T)
+    B[..., W, F] = j_inv * p.r_T_cross
     B[..., W, TAU] = np.diag(1.0 / p.J)
     return A, B

@@ -98,6 +98,8 @@ class ModelParams:
     r_cp: np.ndarray  # (3,) centre-of-pressure offset
     C_A: np.ndarray  # (3,) diagonal drag coefficient matrix
     k_drag: float  # 0.5 rho A, eq. (3.7)
+    r_T_cross: np.ndarray  # (3, 3) [r_T]x, so that [r_T]x F = r_T × F
+    r_cp_cross: np.ndarray  # (3, 3) [r_cp]x
 
 
 def model_params(vehicle: Vehicle, environment: Environment) -> ModelParams:
@@ -114,6 +116,10 @@ def model_params(vehicle: Vehicle, environment: Environment) -> ModelParams:
         alpha, beta of eq. (3.5); k_drag = rho A / 2 of eq. (3.7); vectors as arrays.
     """
     alpha = 1.0 / (vehicle.isp * G0)
+
+    def cross_matrix(a: Vec3) -> np.ndarray:
+        return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
     return ModelParams(
         alpha=alpha,
         beta=alpha * environment.ambient_pressure * vehicle.nozzle_area,
@@ -123,6 +129,8 @@ def model_params(vehicle: Vehicle, environment: Environment) -> ModelParams:
         r_cp=np.asarray(vehicle.cp_offset, dtype=float),
         C_A=np.asarray(vehicle.drag_coefficients, dtype=float),
         k_drag=0.5 * environment.air_density * vehicle.reference_area,
+        r_T_cross=cross_matrix(vehicle.engine_offset),
+        r_cp_cross=cross_matrix(vehicle.cp_offset),
     )
 
 
