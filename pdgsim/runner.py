@@ -8,7 +8,7 @@ are extra samples (the hold before each is shortened), so every plant is sampled
 A run ends (``/pdg/events`` ``{"event": "end", "reason": ...}``) with one of the reasons
 
 - ``"plan_end"``: the plan's final time t_f; on a plant with ground contact (it has a
-  ``touchdown`` summary, i.e. MuJoCo) t_f + ``sim.settle_time_s``;
+  ``touchdown`` summary, i.e. MuJoCo) t_f + ``sim.settle_timeout_s``;
 - ``"settled"``: the plant reported that the vehicle settled on the ground after touchdown;
 - ``"divergence"``: a non-finite state, a non-positive mass, the vehicle farther than
   ``sim.divergence_distance_m`` from the target, or a plant "divergence" event;
@@ -148,7 +148,7 @@ def simulate(
     t0 = float(plan.t[0])
     t_final = float(plan.t[-1])
     has_ground = hasattr(plant, "touchdown")
-    t_stop = t_final + (sim.settle_time_s if has_ground else 0.0)
+    t_stop = t_final + (sim.settle_timeout_s if has_ground else 0.0)
     target = tuple(float(v) for v in scenario.target.position)
     x0 = scenario.initial_state() if x0 is None else np.asarray(x0, float)
     if x0.shape != (NX,):

@@ -82,7 +82,7 @@ class Sim:
     sample_rate_hz : controller sampling rate; the control is held between samples
     analytic_step_s : RK4 step of the analytic plant (the hold is split into equal steps no longer
         than this)
-    settle_time_s : on a plant with ground contact, how long the run goes on after the plan's
+    settle_timeout_s : on a plant with ground contact, how long the run goes on after the plan's
         final time (a "settled" event from the plant ends it earlier)
     wall_time_limit_s : a run that takes longer than this on the wall clock is ended
     divergence_distance_m : a run whose vehicle is farther than this from the target is ended
@@ -91,7 +91,7 @@ class Sim:
 
     sample_rate_hz: float = 50.0
     analytic_step_s: float = 0.02
-    settle_time_s: float = 5.0
+    settle_timeout_s: float = 8.0
     wall_time_limit_s: float = 600.0
     divergence_distance_m: float = 5000.0
 
@@ -140,7 +140,7 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "disturbance.bound_rotational": (0.0, None, False),
     "sim.sample_rate_hz": (0.0, 10000.0, True),
     "sim.analytic_step_s": (0.0, 1.0, True),
-    "sim.settle_time_s": (0.0, 600.0, False),
+    "sim.settle_timeout_s": (0.0, 600.0, False),
     "sim.wall_time_limit_s": (0.0, None, True),
     "sim.divergence_distance_m": (0.0, None, True),
     **WIND_RANGES,
