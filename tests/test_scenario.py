@@ -25,8 +25,10 @@ def test_thesis_scenario_holds_the_thesis_values(thesis_path: Path) -> None:
     assert np.isnan(xf[0]) and np.all(xf[7:] == 0)
 
 
-def test_empty_file_is_the_thesis_case(thesis_path: Path) -> None:
-    assert loads_scenario("") == load_scenario(thesis_path)
+def test_defaults_are_the_thesis_case(thesis_path: Path) -> None:
+    """Every default is the thesis value; thesis.toml only adds the constant-inertia truth plant."""
+    defaults = loads_scenario("", overrides=["plant.scale_inertia_with_mass=false"])
+    assert defaults == load_scenario(thesis_path)
 
 
 def test_no_rcs_scenario_disables_what_it_says() -> None:
