@@ -57,6 +57,8 @@ class LandingProblem:
         Eq. (3.33).
     tf_guess : float
         Final time of the straight-line guess, s.
+    cost_weight : float
+        Weight of the cost -m̂_N (scaled final mass); 1 by default.
     """
 
     params: ModelParams

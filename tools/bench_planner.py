@@ -72,13 +72,19 @@ def main() -> None:
     args = ap.parse_args()
 
     scenario = load_scenario(SCENARIOS / "thesis.toml")
-    times, iters = [], []
+    times, iters, parts, conv = [], [], [], 0
     for _ in range(args.repeats):
         t0 = time.perf_counter()
         plan, result = solve_scenario(scenario)
         times.append(time.perf_counter() - t0)
         iters.append(result.iterations)
-    _stats("thesis case", times, iters, sum([plan.converged] * args.repeats), args.repeats)
+        parts.append([result.timing[k] for k in ("discretize", "assembly", "solver")])
+        conv += result.converged
+    _stats("thesis case", times, iters, conv, args.repeats)
+    d, a, c = 1e3 * np.median(parts, axis=0)
+    ipm = sum(h.solver_iterations for h in result.history)
+    print(f"  median split: discretisation {d:.0f} ms, conic assembly {a:.0f} ms, Clarabel {c:.0f} ms "
+          f"({ipm} interior-point iterations over {result.iterations} subproblems)")
     pe, ve, ae, cons = check(scenario, result)
     print(f"  {result.status}: t_f = {plan.t[-1]:.3f} s, final mass = {plan.x[-1, 0]:.1f} kg; "
           f"RK4 terminal error |dr| = {pe:.2e} m, |dv| = {ve:.2e} m/s, attitude {ae:.2e} deg; "
