@@ -282,6 +282,8 @@ def _add_trust_region(program: ConicProgram, var: Variables, ref_hat: tuple, wei
 
 
 def _subproblem(problem: SCvxProblem, ref: Trajectory, disc: Discretization, w_vc: float, w_tr: float):
+    """The convex subproblem about ``ref``: scaled variables, dynamics (3.30), penalties (3.31)
+    and (3.32), and the problem's own constraints and cost."""
     sc = problem.scaling
     n, nx = ref.x.shape
     nu = ref.u.shape[1]
