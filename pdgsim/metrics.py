@@ -205,6 +205,12 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
     check = landing_check(x_c, np.asarray(scenario.target.position),
                           np.asarray(scenario.target.velocity))
     ends = log.events("end")
+    # a control counts for the flight if its hold [t_k, t_k+1) ends by the criterion time and
+    # before any engine cut: the hold in which the engine cut at touchdown is no thrust violation
+    hold_end = np.append(t_u[1:], np.inf)
+    cuts = [e["t"] for e in log.events("engine_cut")]
+    t_cut = float(min(cuts)) if cuts else np.inf
+    flight = (hold_end <= t[i] + 1e-6) & (hold_end < t_cut - 1e-9)
     metrics: dict[str, Any] = {
         "file": log.path,
         "complete": log.complete,
@@ -220,7 +226,7 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
         "fuel_used_kg": float(x[0, 0] - x_c[0]),
         "fuel_used_total_kg": float(x[0, 0] - x[-1, 0]),
         "max_constraint_violation": constraint_violations(
-            t[: i + 1], x[: i + 1], t_u[t_u < t[i]], u[t_u < t[i]], scenario.constraints,
+            t[: i + 1], x[: i + 1], t_u[flight], u[flight], scenario.constraints,
             scenario.vehicle),
         "end": ({k: v for k, v in ends[-1].items() if k != "event"} if ends
                 else {"reason": "log ends without an end event (writer killed?)",

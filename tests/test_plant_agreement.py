@@ -122,3 +122,8 @@ def test_mujoco_report_has_touchdown_and_success(logs: dict[str, RunLog]) -> Non
     assert abs(m["criterion_state"]["t"] - float(logs["mujoco"].run["plan_t_final"])) < 0.05
     assert m["success"] is True and run_metrics(logs["analytic"])["success"] is True
     assert m["end"]["reason"] in ("settled", "plan_end")
+    # the engine cut at touchdown is not a violation of the thrust or rate limits of the flight
+    for plant in ("analytic", "mujoco"):
+        worst = run_metrics(logs[plant])["max_constraint_violation"]
+        assert worst["thrust"] == 0.0 and worst["throttle_rate"] == 0.0, plant
+        assert worst["gimbal"] == 0.0 and worst["torque"] == 0.0, plant
