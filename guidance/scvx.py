@@ -93,7 +93,7 @@ class Variables:
     x: np.ndarray  # (N, nx)
     u: np.ndarray  # (N, nu)
     s: int
-    nu: np.ndarray  # (N-1, nx) virtual control ν̂, eq. (3.30)
+    nu: np.ndarray | None  # (N-1, nx) virtual control ν̂, eq. (3.30); None: subproblem without ν
 
 
 class SCvxProblem(Protocol):
@@ -149,6 +149,12 @@ class SCvxSettings:
         w_tr ≤ ``tr_weight_free`` starts multiplying w_tr by ``tr_weight_stall`` per iteration.
     substeps : int
         RK4 steps per interval in the discretisation.
+    virtual_control : {"on demand", "always"}
+        "always": every subproblem carries ν and its penalty (3.30)-(3.31). "on demand": a
+        subproblem is first solved without ν (a smaller KKT system, ~40 % cheaper); only when it
+        is infeasible (artificial infeasibility, the reason for ν) is it solved again with ν, and
+        ν is kept until an iteration no longer needs it. With an exact penalty w_ν both give the
+        same iterates whenever the subproblem without ν is feasible.
     """
 
     max_iterations: int = 30
@@ -174,6 +180,7 @@ class SCvxSettings:
     tr_weight_free: float = 1e-2
     tr_weight_stall: float = 1000.0
     substeps: int = 2
+    virtual_control: str = "on demand"
 
 
 @dataclass(frozen=True)
@@ -215,7 +222,8 @@ def add_dynamics(program: ConicProgram, var: Variables, disc: Discretization, sc
 
     x̂_{k+1} = Â_k x̂_k + B̂⁻_k û_k + B̂⁺_k û_{k+1} + Ŝ_k ŝ + R̂_k + ν̂_k with
     Â = P_x⁻¹ A P_x, B̂± = P_x⁻¹ B± P_u, Ŝ = P_x⁻¹ S p_s and
-    R̂ = P_x⁻¹ (A p_x + B⁻ p_u + B⁺ p_u + R - p_x).
+    R̂ = P_x⁻¹ (A p_x + B⁻ p_u + B⁺ p_u + R - p_x). Without ν (``var.nu is None``) the
+    scaled dynamics are imposed exactly.
     """
     K, nx, nu = disc.Bm.shape
     inv = (1.0 / sc.Px)[None, :, None]
@@ -237,8 +245,8 @@ def add_dynamics(program: ConicProgram, var: Variables, disc: Discretization, sc
             np.repeat(var.u[:-1], nx, axis=0),
             np.repeat(var.u[1:], nx, axis=0),
             np.full((rows, 1), var.s),
-            var.nu.reshape(rows, 1),
-        ],
+        ]
+        + ([] if var.nu is None else [var.nu.reshape(rows, 1)]),
         axis=1,
     )
     coef = np.concatenate(
@@ -248,8 +256,8 @@ def add_dynamics(program: ConicProgram, var: Variables, disc: Discretization, sc
             bm_hat.reshape(rows, nu),
             bp_hat.reshape(rows, nu),
             s_hat.reshape(rows, 1),
-            np.ones((rows, 1)),
-        ],
+        ]
+        + ([] if var.nu is None else [np.ones((rows, 1))]),
         axis=1,
     )
     program.add(ZERO, idx, coef, r_hat.reshape(rows))
@@ -281,19 +289,22 @@ def _add_trust_region(program: ConicProgram, var: Variables, ref_hat: tuple, wei
         program.add_linear(idx, -2.0 * w * np.ravel(val))
 
 
-def _subproblem(problem: SCvxProblem, ref: Trajectory, disc: Discretization, w_vc: float, w_tr: float):
+def _subproblem(problem: SCvxProblem, ref: Trajectory, disc: Discretization, w_vc: float, w_tr: float,
+                virtual_control: bool = True):
     """The convex subproblem about ``ref``: scaled variables, dynamics (3.30), penalties (3.31)
-    and (3.32), and the problem's own constraints and cost."""
+    and (3.32), and the problem's own constraints and cost; without ν and (3.31) if
+    ``virtual_control`` is False."""
     sc = problem.scaling
     n, nx = ref.x.shape
     nu = ref.u.shape[1]
     program = ConicProgram()
     var = Variables(
         x=program.variable(n, nx), u=program.variable(n, nu), s=int(program.variable()),
-        nu=program.variable(n - 1, nx),
+        nu=program.variable(n - 1, nx) if virtual_control else None,
     )
     add_dynamics(program, var, disc, sc)
-    _add_virtual_control_penalty(program, var, w_vc)
+    if virtual_control:
+        _add_virtual_control_penalty(program, var, w_vc)
     _add_trust_region(program, var, (sc.x_hat(ref.x), sc.u_hat(ref.u), ref.s / sc.ps), w_tr)
     problem.convexify(program, var, ref)
     return program, var
@@ -327,7 +338,25 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
     cfg = settings
 
     timing = {"discretize": 0.0, "assembly": 0.0, "solver": 0.0}
-    session = ClarabelSession()  # one solver, updated in place from iteration to iteration
+    if cfg.virtual_control not in ("on demand", "always"):
+        raise ValueError(f"virtual_control must be 'on demand' or 'always', not {cfg.virtual_control!r}")
+    # one solver per subproblem structure (with / without ν), updated in place between iterations
+    sessions = {False: ClarabelSession(), True: ClarabelSession()}
+    use_vc = cfg.virtual_control == "always"
+
+    def solve(w_tr: float) -> tuple[ConicSolution, Variables]:
+        """The subproblem, without ν first when on demand; with ν if that one fails."""
+        nonlocal use_vc
+        if not use_vc:
+            sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, sessions[False], False)
+            if sol.ok:
+                return sol, var
+            use_vc = True
+        sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, sessions[True], True)
+        if (sol.ok and cfg.virtual_control == "on demand"
+                and float(np.sum(np.abs(sol.z[var.nu]))) < cfg.vc_tolerance):
+            use_vc = False  # ν no longer needed: try without it next time
+        return sol, var
 
     def propagate(traj: Trajectory) -> tuple[Discretization, np.ndarray]:
         t0 = time.perf_counter()
@@ -343,10 +372,10 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
     status, converged, it = "iteration limit", False, 0
     closing = False
     for it in range(1, cfg.max_iterations + 1):
-        sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, session)
+        sol, var = solve(w_tr)
         if not sol.ok and sol.status not in ("PrimalInfeasible", "DualInfeasible"):
             w_tr *= cfg.tr_weight_retry
-            sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, session)
+            sol, var = solve(w_tr)
         if not sol.ok:
             status = f"subproblem {sol.status}"
             history.append(IterationRecord(np.nan, np.nan, defect_max, np.nan, np.nan, np.nan, w_tr,
@@ -356,7 +385,8 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
         x_hat, u_hat = z[var.x], z[var.u]
         new = Trajectory(x=sc.x(x_hat), u=sc.u(u_hat), s=float(z[var.s]) * sc.ps)
         step = float(np.max(np.linalg.norm(x_hat - sc.x_hat(ref.x), axis=1)))
-        vc = float(np.sum(np.abs(z[var.nu])))
+        nu_hat = z[var.nu] if var.nu is not None else np.zeros_like(defect)
+        vc = float(np.sum(np.abs(nu_hat)))
         cost_new = problem.cost(new)
         if step < cfg.tolerance and vc < cfg.vc_tolerance:
             history.append(IterationRecord(step, vc, defect_max, np.nan, cost_new, 1.0, w_tr, True,
@@ -366,7 +396,7 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
         disc_new, defect_new = propagate(new)
         l1_new, max_new = float(np.sum(np.abs(defect_new))), float(np.max(np.abs(defect_new)))
         # linearisation error: the defect the linear model did not predict (it predicted -ν̂)
-        lin_err = float(np.max(np.abs(defect_new + z[var.nu])))
+        lin_err = float(np.max(np.abs(defect_new + nu_hat)))
         j_ref = problem.cost(ref) + w_vc * defect_l1
         predicted = j_ref - (cost_new + w_vc * vc)
         actual = j_ref - (cost_new + w_vc * l1_new)
@@ -401,14 +431,17 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
         w_tr = min(max(w_tr_next, cfg.tr_weight_min), cfg.tr_weight_max)
         if accepted:
             ref, disc, defect_l1, defect_max = new, disc_new, l1_new, max_new
+        elif var.nu is None:
+            use_vc = True  # without ν the trust region cannot shorten a step the dynamics force
         if vc >= cfg.vc_tolerance:
             w_vc = min(w_vc * cfg.vc_weight_growth, cfg.vc_weight_max)
     return SCvxResult(ref, converged, status, it, time.perf_counter() - t_start, history, timing)
 
 
-def _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, session) -> tuple[ConicSolution, Variables]:
+def _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, session,
+                     virtual_control: bool = True) -> tuple[ConicSolution, Variables]:
     t0 = time.perf_counter()
-    program, var = _subproblem(problem, ref, disc, w_vc, w_tr)
+    program, var = _subproblem(problem, ref, disc, w_vc, w_tr, virtual_control)
     timing["assembly"] += time.perf_counter() - t0
     sol = session.solve(program)
     timing["assembly"] += sol.assembly_time_s
