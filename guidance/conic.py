@@ -205,14 +205,19 @@ class ClarabelSession:
     program of another structure rebuilds the solver.
     """
 
-    def __init__(self, settings: clarabel.DefaultSettings | None = None):
+    def __init__(self, settings: clarabel.DefaultSettings | None = None,
+                 loose_settings: clarabel.DefaultSettings | None = None):
         self.settings = settings or default_settings()
+        self.loose_settings = loose_settings
         self._solver = None
         self._pattern: _CscPattern | None = None
         self._layout = None
+        self._loose = False
 
-    def solve(self, program: ConicProgram) -> ConicSolution:
+    def solve(self, program: ConicProgram, loose: bool = False) -> ConicSolution:
+        """Solve ``program``; with ``loose_settings`` (if given) when ``loose`` is True."""
         t0 = time.perf_counter()
+        loose = loose and self.loose_settings is not None
         pd, q, rows, cols, vals, b, layout = program.triplets()
         reuse = (self._solver is not None and layout == self._layout and self._n == program.n
                  and self._pattern.same(rows, cols))
@@ -226,11 +231,26 @@ class ClarabelSession:
             A = self._pattern.matrix(vals)
             cones = _cones(layout)
             t1 = time.perf_counter()
-            self._solver = clarabel.DefaultSolver(_diag_csc(pd), q, A, b, cones, self.settings)
+            settings = self.loose_settings if loose else self.settings
+            self._solver = clarabel.DefaultSolver(_diag_csc(pd), q, A, b, cones, settings)
+            self._loose = loose
+        if loose != self._loose:
+            self._solver.update(settings=self.loose_settings if loose else self.settings)
+            self._loose = loose
         sol = self._solver.solve()
         t2 = time.perf_counter()
         status = str(sol.status).split(".")[-1]
         return ConicSolution(status, np.asarray(sol.x), int(sol.iterations), t2 - t1, t1 - t0)
+
+
+def loose_settings(gap: float, feas: float, verbose: bool = False) -> clarabel.DefaultSettings:
+    """:func:`default_settings` with the duality-gap tolerances (absolute and relative) ``gap``
+    and the feasibility tolerance ``feas``: fewer interior-point iterations for intermediate
+    SCvx subproblems, whose solutions only need to be good search steps."""
+    settings = default_settings(verbose)
+    settings.tol_gap_abs = settings.tol_gap_rel = gap
+    settings.tol_feas = feas
+    return settings
 
 
 def solve(program: ConicProgram, settings: clarabel.DefaultSettings | None = None) -> ConicSolution:

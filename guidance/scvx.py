@@ -40,7 +40,7 @@ from typing import Protocol
 
 import numpy as np
 
-from guidance.conic import NONNEG, ZERO, ClarabelSession, ConicProgram, ConicSolution
+from guidance.conic import NONNEG, ZERO, ClarabelSession, ConicProgram, ConicSolution, loose_settings
 from guidance.discretize import Discretization, foh_discretize
 
 
@@ -155,6 +155,11 @@ class SCvxSettings:
         is infeasible (artificial infeasibility, the reason for ν) is it solved again with ν, and
         ν is kept until an iteration no longer needs it. With an exact penalty w_ν both give the
         same iterates whenever the subproblem without ν is feasible.
+    loose_gap, loose_feas : float
+        Clarabel gap / feasibility tolerances of the intermediate subproblems (0: always the
+        tight defaults). The subproblem of the closing phase, and any subproblem whose loose
+        solution meets the stopping rule, is solved with the tight defaults, so the returned
+        trajectory has full solver accuracy.
     """
 
     max_iterations: int = 30
@@ -181,6 +186,8 @@ class SCvxSettings:
     tr_weight_stall: float = 1000.0
     substeps: int = 2
     virtual_control: str = "on demand"
+    loose_gap: float = 1e-5
+    loose_feas: float = 1e-6
 
 
 @dataclass(frozen=True)
@@ -341,18 +348,21 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
     if cfg.virtual_control not in ("on demand", "always"):
         raise ValueError(f"virtual_control must be 'on demand' or 'always', not {cfg.virtual_control!r}")
     # one solver per subproblem structure (with / without ν), updated in place between iterations
-    sessions = {False: ClarabelSession(), True: ClarabelSession()}
+    loose = loose_settings(cfg.loose_gap, cfg.loose_feas) if cfg.loose_gap > 0.0 else None
+    sessions = {False: ClarabelSession(loose_settings=loose), True: ClarabelSession(loose_settings=loose)}
     use_vc = cfg.virtual_control == "always"
 
-    def solve(w_tr: float) -> tuple[ConicSolution, Variables]:
+    def solve(w_tr: float, tight: bool) -> tuple[ConicSolution, Variables]:
         """The subproblem, without ν first when on demand; with ν if that one fails."""
         nonlocal use_vc
         if not use_vc:
-            sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, sessions[False], False)
+            sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, sessions[False], False,
+                                        not tight)
             if sol.ok:
                 return sol, var
             use_vc = True
-        sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, sessions[True], True)
+        sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, sessions[True], True,
+                                    not tight)
         if (sol.ok and cfg.virtual_control == "on demand"
                 and float(np.sum(np.abs(sol.z[var.nu]))) < cfg.vc_tolerance):
             use_vc = False  # ν no longer needed: try without it next time
@@ -372,10 +382,14 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
     status, converged, it = "iteration limit", False, 0
     closing = False
     for it in range(1, cfg.max_iterations + 1):
-        sol, var = solve(w_tr)
+        tight = closing or loose is None
+        sol, var = solve(w_tr, tight)
         if not sol.ok and sol.status not in ("PrimalInfeasible", "DualInfeasible"):
             w_tr *= cfg.tr_weight_retry
-            sol, var = solve(w_tr)
+            sol, var = solve(w_tr, tight)
+        if sol.ok and not tight and _meets_stopping_rule(sol, var, ref, sc, cfg):
+            tight = True
+            sol, var = solve(w_tr, tight)  # the final solution at full accuracy
         if not sol.ok:
             status = f"subproblem {sol.status}"
             history.append(IterationRecord(np.nan, np.nan, defect_max, np.nan, np.nan, np.nan, w_tr,
@@ -438,12 +452,20 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
     return SCvxResult(ref, converged, status, it, time.perf_counter() - t_start, history, timing)
 
 
+def _meets_stopping_rule(sol: ConicSolution, var: Variables, ref: Trajectory, sc: Scaling,
+                         cfg: SCvxSettings) -> bool:
+    """Stopping rule (3.36) with negligible virtual control, for a subproblem solution."""
+    step = float(np.max(np.linalg.norm(sol.z[var.x] - sc.x_hat(ref.x), axis=1)))
+    vc = float(np.sum(np.abs(sol.z[var.nu]))) if var.nu is not None else 0.0
+    return step < cfg.tolerance and vc < cfg.vc_tolerance
+
+
 def _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, session,
-                     virtual_control: bool = True) -> tuple[ConicSolution, Variables]:
+                     virtual_control: bool = True, loose: bool = False) -> tuple[ConicSolution, Variables]:
     t0 = time.perf_counter()
     program, var = _subproblem(problem, ref, disc, w_vc, w_tr, virtual_control)
     timing["assembly"] += time.perf_counter() - t0
-    sol = session.solve(program)
+    sol = session.solve(program, loose)
     timing["assembly"] += sol.assembly_time_s
     timing["solver"] += sol.solve_time_s
     return sol, var
