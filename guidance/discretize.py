@@ -9,8 +9,10 @@ affine system (3.28)
 The state-transition matrix (3.27) and the four integrals of (3.29) are integrated together with
 the nonlinear state by the classical RK4 method, for **all N-1 intervals at once**: every array
 carries the interval index as its leading axis, so one RK4 step advances every interval. As the
-RK4 stages of the state do not depend on φ, the state is integrated first; the Jacobians and the
-φ⁻¹ products at all stages of all intervals are then evaluated in one batched call each.
+RK4 stages of the state do not depend on φ, the state is integrated first and the Jacobians at all
+stages of all intervals are evaluated in one batched call. The integrals of (3.29), left-multiplied
+by φ(τ_{k+1}, τ_k), are integrated in their equivalent forward form (a linear matrix ODE driven by
+B and f, no inverse of φ), and R_k is the remainder of the affine model at the reference.
 """
 
 from __future__ import annotations
@@ -72,10 +74,13 @@ def foh_discretize(
 
     * the nonlinear state, x' = s̄ f(x, ū(τ))                          eq. (3.21)
     * the state-transition matrix, φ' = A(τ) φ, φ(τ_k) = I            eq. (3.27)
-    * ∫ φ⁻¹ λ⁻ B,  ∫ φ⁻¹ λ⁺ B,  ∫ φ⁻¹ S,  ∫ φ⁻¹ R                     eq. (3.29)
+    * B⁻ = φ ∫ φ⁻¹ λ⁻ B, B⁺ = φ ∫ φ⁻¹ λ⁺ B, S = φ ∫ φ⁻¹ f            eq. (3.29)
+      as the forward ODEs B±' = A B± + λ± B, S' = A S + f, zero at τ_k
 
-    with A = s̄ ∂f/∂x, B = s̄ ∂f/∂u, S = f and R = -A x - B ū evaluated along the
-    integrated state (eq. 3.23). The integrals are finally left-multiplied by A_k = φ(τ_{k+1}).
+    with A = s̄ ∂f/∂x, B = s̄ ∂f/∂u and f evaluated along the integrated state (eq. 3.23).
+    R_k = φ ∫ φ⁻¹ (-A x - B ū) is taken as x(τ_{k+1}) - A_k x̄_k - B⁻_k ū_k - B⁺_k ū_{k+1} - S_k s̄,
+    which it equals in exact arithmetic (A x̄ + B ū + S s̄ + r = s̄ f along the reference); the
+    affine model (3.28) then reproduces the nonlinear propagation at the reference exactly.
 
     Parameters
     ----------
@@ -127,36 +132,37 @@ def foh_discretize(
     a = s * a_c  # A(τ) = s ∂f/∂x at every stage, eq. (3.23)
     b = s * b_c  # B(τ)
 
-    # 2) the state-transition matrix (3.27) with the same RK4 stages
-    phi_st = np.empty((4 * substeps, K, nx, nx))
-    phi = np.broadcast_to(np.eye(nx), (K, nx, nx)).copy()
-    for i in range(substeps):
-        j = 4 * i
-        phi_st[j] = phi
-        k1 = a[j] @ phi
-        phi_st[j + 1] = phi + 0.5 * h * k1
-        k2 = a[j + 1] @ phi_st[j + 1]
-        phi_st[j + 2] = phi + 0.5 * h * k2
-        k3 = a[j + 2] @ phi_st[j + 2]
-        phi_st[j + 3] = phi + h * k3
-        k4 = a[j + 3] @ phi_st[j + 3]
-        phi = phi + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-    # 3) the integrals of (3.29): φ⁻¹ [λ⁻B, λ⁺B, S, R] at every stage in one batched solve,
-    #    summed with the RK4 weights; S = f and R = -A x - B u along the propagated state
-    r = -np.einsum("skij,skj->ski", a, x_st) - np.einsum("skij,skj->ski", b, u_st)
+    # 2) the state-transition matrix (3.27) and the integrals (3.29) in their forward form:
+    #    Z = [φ(τ_{k+1}, τ_k), φ(τ_{k+1}, τ_k) ∫ φ⁻¹ λ⁻B, ... λ⁺B, ... S] solves the linear ODE
+    #    Z' = A Z + [0, λ⁻B, λ⁺B, S] with Z(τ_k) = [I, 0, 0, 0] (no inverse of φ needed);
+    #    RK4 with the same stages as the state
     lam_m = (1.0 - sig)[:, None, None, None]
     lam_p = sig[:, None, None, None]
-    rhs = np.concatenate([lam_m * b, lam_p * b, f_st[..., None], r[..., None]], axis=-1)
-    integrand = np.linalg.solve(phi_st, rhs)
-    acc = np.einsum("s,skij->kij", w_rk, integrand)
+    forcing = np.concatenate(
+        [np.zeros((4 * substeps, K, nx, nx)), lam_m * b, lam_p * b, f_st[..., None]], axis=-1
+    )
+    z = np.zeros((K, nx, nx + 2 * nu + 1))
+    z[:, :, :nx] = np.eye(nx)
+    for i in range(substeps):
+        j = 4 * i
+        k1 = a[j] @ z + forcing[j]
+        k2 = a[j + 1] @ (z + 0.5 * h * k1) + forcing[j + 1]
+        k3 = a[j + 2] @ (z + 0.5 * h * k2) + forcing[j + 2]
+        k4 = a[j + 3] @ (z + h * k3) + forcing[j + 3]
+        z = z + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    phi = z[..., :nx]
+    bm, bp, s_k = z[..., nx : nx + nu], z[..., nx + nu : nx + 2 * nu], z[..., nx + 2 * nu]
 
-    out = phi @ acc  # A_k ∫ φ⁻¹ (...) dτ, eq. (3.29)
+    # 3) R_k from the affine model evaluated at the reference: R = -A x̄ - B ū + ... integrates
+    #    to x(τ_{k+1}) - A_k x̄_k - B⁻_k ū_k - B⁺_k ū_{k+1} - S_k s̄ (eqs. 3.23, 3.28), so the
+    #    model reproduces the nonlinear propagation at the reference exactly
+    r_k = (x - np.einsum("kij,kj->ki", phi, x_ref[:-1]) - np.einsum("kij,kj->ki", bm, u0)
+           - np.einsum("kij,kj->ki", bp, u1) - s_k * s)
     return Discretization(
         A=phi,
-        Bm=out[..., :nu],
-        Bp=out[..., nu : 2 * nu],
-        S=out[..., 2 * nu],
-        R=out[..., 2 * nu + 1],
+        Bm=bm,
+        Bp=bp,
+        S=s_k,
+        R=r_k,
         x_next=x,
     )

@@ -81,8 +81,9 @@ def test_exact_for_lti_system():
 
 
 def test_affine_model_reproduces_the_reference_propagation():
-    """Eq. (3.28) evaluated at the reference gives the nonlinear propagation x(τ_{k+1}), up to
-    the RK4 quadrature error of the integrals (3.29), which falls at fourth order."""
+    """Eq. (3.28) evaluated at the reference gives the nonlinear propagation x(τ_{k+1}): R_k is
+    the remainder of the affine model at the reference, so this holds to round-off for any
+    number of RK4 steps, while the matrices themselves carry the RK4 error."""
     x, u, s = _reference()
     scale = np.abs(x[1:]) + 1.0
 
@@ -97,9 +98,9 @@ def test_affine_model_reproduces_the_reference_propagation():
         )
         return np.max(np.abs(lin - d.x_next) / scale)
 
-    e2, e8 = mismatch(2), mismatch(8)  # 2.4 s intervals: 4 and 16 RK4 steps of 0.6 / 0.15 s
-    assert e8 < 1e-4
-    assert e8 < e2 / 100.0  # 4^4 = 256 asymptotically
+    assert mismatch(1) < 1e-12
+    assert mismatch(2) < 1e-12
+    assert mismatch(8) < 1e-12
 
 
 def test_matrices_are_derivatives_of_the_propagation():
