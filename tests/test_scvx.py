@@ -99,6 +99,30 @@ def test_random_initial_conditions_converge_and_land(family):
         assert_lands(scenario, result)
 
 
+def test_virtual_control_on_demand_gives_the_plan_of_always(thesis):
+    """Solving without ν first (ν only when needed) reaches the same optimum as carrying ν in
+    every subproblem: w_ν is an exact penalty, ν = 0 wherever the subproblem is feasible."""
+    scenario, plan, result = thesis
+    always = scvx(scenario_problem(scenario), SCvxSettings(virtual_control="always"))
+    assert_lands(scenario, always)
+    assert abs(always.trajectory.x[-1, 0] - plan.x[-1, 0]) < 1.0  # kg
+    assert abs(always.trajectory.s - plan.t[-1]) < 1e-2  # s
+    assert all(h.virtual_control == 0.0 for h in result.history)  # no ν needed here
+
+
+def test_virtual_control_is_added_when_a_step_without_it_is_rejected():
+    """From this initial condition the linearised dynamics without ν force a step the trust
+    region cannot shorten (linearisation error above ``defect_reject``): the rejected iterate is
+    retried with ν, which then shrinks to zero."""
+    overrides = random_initial_condition("thesis", np.random.default_rng([0, 2]))
+    scenario = load_scenario(SCEN.format("thesis"), overrides)
+    _, result = solve_scenario(scenario)
+    first = result.history[0]
+    assert not first.accepted and first.virtual_control == 0.0
+    assert result.history[1].virtual_control > 1e-3
+    assert_lands(scenario, result)
+
+
 def test_no_rcs_vehicle_uses_no_torque():
     scenario = load_scenario(SCEN.format("divert_no_rcs"))
     plan, result = solve_scenario(scenario)
@@ -114,6 +138,7 @@ def test_infeasible_landing_does_not_converge():
                                                     "planner.max_iterations=8"])
     _, result = solve_scenario(scenario)
     assert not result.converged
+    # the subproblem without ν is infeasible: ν is added (and cannot be driven out)
     assert result.history[-1].virtual_control > 1e-3
 
 
