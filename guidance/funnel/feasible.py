@@ -115,7 +115,12 @@ def feasible_ellipsoids(x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
                         ) -> tuple[np.ndarray, np.ndarray]:
     """Q_max (N, 13, 13) and R_max (N, 6, 6) of eqs. (3.59), (3.62) for the sets (4.2).
 
-    The last node uses the terminal set X_f (tighter deviation bounds).
+    The last node uses the terminal set X_f (tighter deviation bounds). Besides the boxes of
+    (4.2), the thrust half-widths are capped so that R_max also respects the norm constraints of
+    Table 4.2 that a box does not express: F_min ≤ ||F|| ≤ F_max and the gimbal cone (a ball
+    around F̄ inside each set). The speed limit ||v|| ≤ v_max is, as in the thesis, only the
+    component box |v_i| ≤ v_max: the SCvx reference rides ||v̄|| = v_max on a long arc, where no
+    ball around it fits.
 
     Parameters
     ----------
@@ -131,9 +136,19 @@ def feasible_ellipsoids(x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
     lo, hi = state_box(vehicle, constraints, settings)
     dev = np.broadcast_to(deviation_bounds(settings), x_ref.shape).copy()
     dev[-1] = deviation_bounds(settings, terminal=True)
+    c = constraints
     q_max = box_ellipsoid(np.maximum(lo, x_ref - dev), np.minimum(hi, x_ref + dev), x_ref)
     ulo, uhi = input_box(constraints)
-    du = np.array([settings.du_force] * 3 + [settings.du_torque] * 3)
+    du = np.broadcast_to(np.array([settings.du_force] * 3 + [settings.du_torque] * 3),
+                         u_ref.shape).copy()
+    # thrust: a ball around F̄ inside F_min ≤ ||F|| ≤ F_max and inside the gimbal cone (3.13)-(3.14)
+    fn = np.linalg.norm(u_ref[:, :3], axis=1)
+    room = np.minimum(c.thrust_max - fn, fn - c.thrust_min)
+    if c.gimbal_max_deg is not None:
+        g = math.radians(c.gimbal_max_deg)
+        lat = np.linalg.norm(u_ref[:, :2], axis=1)
+        room = np.minimum(room, (math.tan(g) * u_ref[:, 2] - lat) * math.cos(g))
+    du[:, :3] = np.minimum(du[:, :3], room[:, None])
     r_max = box_ellipsoid(np.maximum(ulo, u_ref - du), np.minimum(uhi, u_ref + du), u_ref)
     assert q_max.shape[1:] == (NX, NX) and r_max.shape[1:] == (NU, NU)
     return q_max, r_max

@@ -124,9 +124,13 @@ def estimate_gamma(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
         tt = ts[sl]
         Qt = interpolate_nodes(t_nodes, Q_hat, tt)
         Yt = interpolate_nodes(t_nodes, Y_hat, tt)
-        chol = np.linalg.cholesky(Qt + 1e-12 * np.eye(n))
-        eta_h = np.einsum("mij,mj->mi", chol, s[sl])
-        xi_h = np.einsum("mij,mj->mi", Yt, np.linalg.solve(Qt, eta_h[..., None])[..., 0])
+        # η = Q^{1/2} s and ξ = K η = Y Q^{-1/2} s (bounded even for a nearly singular Q)
+        w, vec = np.linalg.eigh(0.5 * (Qt + np.swapaxes(Qt, -1, -2)))
+        w = np.maximum(w, 0.0)
+        inv = np.where(w > 1e-14 * w[:, -1:], 1.0 / np.sqrt(np.maximum(w, 1e-300)), 0.0)
+        sv = np.einsum("mji,mj->mi", vec, s[sl])
+        eta_h = np.einsum("mij,mj->mi", vec, np.sqrt(w) * sv)
+        xi_h = np.einsum("mij,mj->mi", Yt, np.einsum("mij,mj->mi", vec, inv * sv))
         eta = eta_h * scaling.sx
         xi = np.zeros((len(tt), 6))
         xi[:, mask] = xi_h * su

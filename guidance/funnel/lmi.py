@@ -318,7 +318,7 @@ class FunnelSDP:
         for i in range(N):
             M0 = np.zeros((su, su))
             M0[n:, n:] = R_max[i]
-            st = bs.block(Tu, svec(M0))
+            st = bs.block(Tu, svec(M0 - 100.0 * margin * np.eye(su)))
             bs.terms(st + np.arange(Tu)[None, :], self.q_idx[i][:, None], -svec(QBf))
             bs.terms(st + np.arange(Tu)[None, :], self.y_idx[i][:, None], -svec(YBf))
         # ---- log det Q_1: [Q1 Z; Zᵀ diag Z] ⪰ 0
@@ -382,7 +382,9 @@ class FunnelSDP:
         A = (self.A_static + self.A_gamma @ sp.diags(col_gamma)).tocsc()
         b = self.b0.copy()
         st = self.qbound_start
-        b[st: st + self.N * self.Tq] = svec(q_bound).ravel()
+        # Q ⪯ (1 - δ) Q_bound: the relative margin δ = 1000 ε keeps the certificate of this
+        # (often active) bound clear of the solver's residuals
+        b[st: st + self.N * self.Tq] = svec((1.0 - 1000.0 * self.margin) * q_bound).ravel()
         return A, b
 
     @property
@@ -412,6 +414,7 @@ class FunnelSDP:
             st.max_iter = max_iter
             st.direct_solve_method = self.direct_method
             st.chordal_decomposition_enable = self.chordal
+            st.static_regularization_constant = 1e-7  # the default 1e-8 stalls on these SDPs
             sol = clarabel.DefaultSolver(P, self.q, A, b, self.cones, st).solve()
             status = str(sol.status)
             if status in ("NumericalError", "InsufficientProgress"):

@@ -50,8 +50,19 @@ class Scaling:
         return B / self.sx[:, None] * self.su[None, :]
 
 
-def scaling_from_bounds(q_max: np.ndarray, r_max: np.ndarray) -> Scaling:
-    """S_x, S_u = max over nodes of the feasible half-widths sqrt(diag Q_max), sqrt(diag R_max)."""
-    sx = np.sqrt(np.max(np.diagonal(q_max, axis1=-2, axis2=-1), axis=0))
-    su = np.sqrt(np.max(np.diagonal(r_max, axis1=-2, axis2=-1), axis=0))
+def scaling_from_bounds(q_max: np.ndarray, r_max: np.ndarray, mode: str = "geometric") -> Scaling:
+    """S_x, S_u from the feasible half-widths sqrt(diag Q_max), sqrt(diag R_max) over the nodes.
+
+    ``mode="max"`` takes the largest half-width, ``"geometric"`` (default) the geometric mean
+    over the nodes, which centres the range of the scaled funnel (the terminal set is 100×
+    tighter than the entry) around 1.
+    """
+    dq = np.sqrt(np.diagonal(q_max, axis1=-2, axis2=-1))
+    du = np.sqrt(np.diagonal(r_max, axis1=-2, axis2=-1))
+    if mode == "max":
+        return Scaling(sx=dq.max(axis=0), su=du.max(axis=0))
+    with np.errstate(divide="ignore"):
+        sx = np.exp(np.mean(np.log(dq), axis=0))
+        su = np.where(du.min(axis=0) > 0, np.exp(np.mean(np.log(np.maximum(du, 1e-300)), axis=0)),
+                      du.max(axis=0))
     return Scaling(sx=sx, su=su)

@@ -67,7 +67,7 @@ class FunnelSettings:
     width: float = 15.0
     zeta_min: float = 0.6
     samples_per_node: int = 100
-    max_iterations: int = 10
+    max_iterations: int = 4
     w_q0: float = 1.0
     w_q: float = 15.0
     lambda_w: float = 0.01

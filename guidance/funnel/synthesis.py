@@ -31,7 +31,7 @@ from guidance.funnel.certificate import Certificate, check_certificate, lmi_matr
 from guidance.funnel.channels import ChannelMatrices, channel_matrices
 from guidance.funnel.feasible import feasible_ellipsoids
 from guidance.funnel.lipschitz import estimate_gamma
-from guidance.funnel.lmi import FunnelInfeasible, FunnelSDP, SDPSolution
+from guidance.funnel.lmi import FunnelInfeasible, FunnelSDP, FunnelSolveFailed, SDPSolution
 from guidance.funnel.reference import dense_reference
 from guidance.funnel.scaling import Scaling, scaling_from_bounds
 from guidance.funnel.settings import FunnelSettings
@@ -215,23 +215,31 @@ def synthesize_funnel(
     # Sampling region (Q_max,1, Y_max,1) = (Q_0, Y_0) as in Algorithm 1.
     Qb, Yb = sol.Q.copy(), sol.Y.copy()
     converged = False
-    last, last_post = sol, None
+    last, last_post, valid = sol, None, False
     for it in range(1, s.max_iterations + 1):
         say(f"funnel: iteration {it}: sampling gamma ({s.samples_per_node} samples x {N} nodes) ...")
         tg = time.perf_counter()
+        # common random numbers: the same times and unit-ball directions every iteration, so
+        # γ on the region and γ on the new funnel differ only through Q and K
         est = estimate_gamma(ref, Qb, Yb, A, B, scaling, ch, p, s.samples_per_node,
-                             np.random.default_rng([seed, it]), input_mask=mask)
+                             np.random.default_rng([seed, 1]), input_mask=mask)
         gamma_it = est.gamma if last_post is None else np.maximum(est.gamma, last_post)
         g_time = time.perf_counter() - tg
         say(f"funnel: iteration {it}: gamma max {gamma_it.max():.4g} (|v| max "
             f"{est.residual_max:.1e}), solving SDP ...")
-        sol = sdp.solve(gamma_it, Qmax_h, solver=inner)
+        try:
+            sol = sdp.solve(gamma_it, Qmax_h, solver=inner)
+        except FunnelSolveFailed as exc:
+            if it == 1:
+                raise
+            say(f"funnel: iteration {it}: {exc}; keeping iteration {it - 1}")
+            break
         kappa = fill_ratio(sol.Q[0], Qb[0])
         gamma = gamma_it
         last = sol
         # validity: γ re-sampled on the new funnel with its own gain must not exceed γ used
         post = estimate_gamma(ref, sol.Q, sol.Y, A, B, scaling, ch, p, s.samples_per_node,
-                              np.random.default_rng([seed, 1000 + it]), input_mask=mask).gamma
+                              np.random.default_rng([seed, 1]), input_mask=mask).gamma
         g_time = time.perf_counter() - tg - sol.solve_time_s
         record(it, sol, kappa, gamma, g_time)
         valid = bool(np.all(post <= gamma))
@@ -274,6 +282,7 @@ def synthesize_funnel(
         final = sdp.solve(gamma, Qmax_h, solver="clarabel")
         record(len(rows), final, fill_ratio(final.Q[0], Qb[0]), gamma, 0.0)
 
+    final = _shrink_into_bounds(final, Qmax_h, Rh, say)
     tc = time.perf_counter()
     mats = lmi_matrices(t, final.Q, final.Y, final.nu, gamma, Ah, Bh, Rh, Qmax_h, ch, s.alpha,
                         L_u=L_u, disturbance=dist, lambda_w=s.lambda_w)
@@ -283,15 +292,40 @@ def synthesize_funnel(
         f"margin {cert.worst_margin:.3e} ({cert.worst_constraint}) over {len(mats)} matrices")
     Q, Y, K = _to_physical(final, scaling, mask)
     tp = time.perf_counter()
-    post = estimate_gamma(ref, final.Q, final.Y, A, B, scaling, ch, p, s.samples_per_node,
+    post = estimate_gamma(ref, final.Q, final.Y, A, B, scaling, ch, p, 4 * s.samples_per_node,
                           np.random.default_rng([seed, 10_000]), input_mask=mask).gamma
     timings["posterior_gamma_s"] = time.perf_counter() - tp
     ratio = np.max(post / np.maximum(gamma, 1e-300)) if np.any(gamma > 0) else float("inf")
-    say(f"funnel: a-posteriori gamma on the final funnel / gamma used: max {ratio:.3f}")
+    say(f"funnel: a-posteriori gamma on the final funnel ({4 * s.samples_per_node} fresh samples "
+        f"per node) / gamma used: max {ratio:.3f}")
     return FunnelResult(
         Q=Q, Y=Y, K=K, alpha=s.alpha, gamma=gamma, Q_max=q_max, R_max=r_max, iterations=rows,
         converged=converged, certificate=cert, gamma_posterior=post,
         time_s=time.perf_counter() - t_start, variant=s.variant, timings=timings)
+
+
+def _shrink_into_bounds(sol: SDPSolution, q_max: np.ndarray, r_max: np.ndarray,
+                        say: Callable[[str], None]) -> SDPSolution:
+    """Scale (Q, Y, ν) by the largest c ≤ 1 that meets Q ⪯ Q_max and Y Q⁻¹ Yᵀ ⪯ R_max exactly.
+
+    The invariance LMIs are homogeneous of degree one in (Q, Y, ν), so they keep their sign;
+    the bounds, which an interior-point solution may miss by its residual, then hold.
+    """
+    import dataclasses
+
+    c = 1.0
+    for Q, Y, Qm, R in zip(sol.Q, sol.Y, q_max, r_max):
+        dq = 1.0 / np.sqrt(np.diag(Qm))
+        c = min(c, 1.0 / np.linalg.eigvalsh(Q * np.outer(dq, dq))[-1])
+        du = 1.0 / np.sqrt(np.diag(R))
+        YQY = Y @ np.linalg.solve(Q, Y.T)
+        c = min(c, 1.0 / max(np.linalg.eigvalsh(YQY * np.outer(du, du))[-1], 1e-300))
+    if c >= 1.0:
+        return sol
+    c *= 1.0 - 1e-9
+    say(f"funnel: scaled (Q, Y, nu) by {c:.9f} so the bounds Q <= Q_max, KQK' <= R_max hold "
+        "exactly (solver residual)")
+    return dataclasses.replace(sol, Q=c * sol.Q, Y=c * sol.Y, nu=c * sol.nu)
 
 
 _GROUPS = (("m", slice(0, 1), 1.0, "kg"), ("r", slice(1, 4), 1.0, "m"),
