@@ -17,8 +17,9 @@ Adaptation (beyond the thesis' fixed initial weights; it makes convergence fast 
 
 * trust region, from the linearisation error e = max |P_x⁻¹ defect(new) + ν̂| — the part of
   the nonlinear defect of the new iterate that the linear model did not predict. Since the step
-  scales like 1/w_tr and e like the step squared, w_tr ← w_tr √(e / e_target) (by at most a
-  factor ``tr_weight_factor`` per iteration, and not at all while e_target ≤ e ≤ e_high);
+  scales like 1/w_tr and e like the step squared, w_tr ← w_tr √(e / e_target) (growing by at
+  most ``tr_weight_factor`` and shrinking by at most ``tr_weight_shrink`` per iteration, and
+  not at all while e_target ≤ e ≤ e_high);
   iterates with e > ``defect_reject`` are rejected.
 * closing: once an iterate is dynamically consistent (defects below e_target, ν̂ negligible)
   and improves the cost by less than ``cost_stall`` with a negligible trust region
@@ -138,7 +139,9 @@ class SCvxSettings:
     tr_weight_retry : float
         Factor on w_tr for the one retry of a numerically failed subproblem.
     tr_weight_min, tr_weight_max, tr_weight_factor, tr_weight_shrink : float
-        Bounds of w_tr and the largest factors by which it grows / shrinks in one iteration.
+        Bounds of w_tr and the largest factors by which it grows / shrinks in one iteration
+        (a fast shrink, 100: while the trust region binds far below the linearisation-error
+        target the steps are needlessly short; a too long step is caught by ``defect_reject``).
     adaptation : {"defect", "ratio", "none"}
         Trust-region rule: linearisation error (default, module docstring), the classical
         ratio test with thresholds ``rho_reject``, ``rho_low``, ``rho_high``, or fixed w_tr.
@@ -173,7 +176,7 @@ class SCvxSettings:
     tr_weight_min: float = 1e-3
     tr_weight_max: float = 1e3
     tr_weight_factor: float = 10.0
-    tr_weight_shrink: float = 10.0
+    tr_weight_shrink: float = 100.0
     rho_reject: float = 0.0
     rho_low: float = 0.25
     rho_high: float = 0.7
