@@ -141,7 +141,7 @@ def test_robust_variant_infeasible_at_full_bounds_is_a_clean_failure():
     scenario = load_scenario(SCENARIO, ["planner.nodes=5", "funnel.samples_per_node=20",
                                         'funnel.variant="robust"', "funnel.max_iterations=1"])
     plan = plan_scenario(scenario)
-    with pytest.raises(JobFailed, match="infeasible"):
+    with pytest.raises(JobFailed, match=r"robust.*(infeasible|not found)"):
         add_funnel(plan, scenario, verbose=False)
 
 

@@ -276,6 +276,12 @@ def synthesize_funnel(
                 "robust funnel (3.86) infeasible for disturbance bounds "
                 f"{np.unique(disturbance_bounds[disturbance_bounds > 0]).tolist()} with "
                 f"lambda_w = {s.lambda_w} ({exc})") from None
+        except FunnelSolveFailed as exc:
+            raise FunnelInfeasible(
+                "robust funnel (3.86) not found for disturbance bounds "
+                f"{np.unique(disturbance_bounds[disturbance_bounds > 0]).tolist()} with "
+                f"lambda_w = {s.lambda_w}: the solver stopped without a feasible point ({exc}), "
+                "as the thesis found at these bounds") from None
         record(len(rows), final, fill_ratio(final.Q[0], Qb[0]), gamma, 0.0)
     elif final.solver != "clarabel":
         say("funnel: final accurate solve (clarabel) ...")
