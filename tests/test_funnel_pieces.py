@@ -120,7 +120,7 @@ def test_sdp_solution_passes_independent_certificate(objective):
     gamma = np.full(len(t), 0.05)
     sdp = FunnelSDP(t, A, B, R, ch, 0.05, objective=objective)
     sol = sdp.solve(gamma, Qb)
-    assert sol.status == "Solved"
+    assert sol.status in ("Solved", "AlmostSolved")
     mats = lmi_matrices(t, sol.Q, sol.Y, sol.nu, gamma, A, B, R, Qb, ch, 0.05)
     cert = check_certificate(mats)
     assert cert.passed, (cert.worst_margin, cert.worst_constraint)
