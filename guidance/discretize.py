@@ -17,8 +17,8 @@ B and f, no inverse of φ), and R_k is the remainder of the affine model at the 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -109,7 +109,6 @@ def foh_discretize(
     h = 1.0 / (K * substeps)  # RK4 step in τ
     # RK4 stage fractions σ within an interval, in stage order (4 per substep)
     sig = np.array([[i, i + 0.5, i + 0.5, i + 1.0] for i in range(substeps)]).ravel() / substeps
-    w_rk = np.tile([1.0, 2.0, 2.0, 1.0], substeps) * (h / 6.0)
 
     # 1) the nonlinear state (3.21); the stage points do not depend on φ, so they are
     #    recorded and the Jacobians are evaluated afterwards in a single call

@@ -41,7 +41,14 @@ from typing import Protocol
 
 import numpy as np
 
-from guidance.conic import NONNEG, ZERO, ClarabelSession, ConicProgram, ConicSolution, loose_settings
+from guidance.conic import (
+    NONNEG,
+    ZERO,
+    ClarabelSession,
+    ConicProgram,
+    ConicSolution,
+    loose_settings,
+)
 from guidance.discretize import Discretization, foh_discretize
 
 

@@ -82,7 +82,7 @@ def test_thesis_case_converges_and_lands(thesis):
 def test_thesis_plan_is_nearly_optimal_among_neighbours(thesis):
     """Maximising the final mass: a stiffer trust region (slower, more careful iterations)
     does not find a heavier landing."""
-    scenario, plan, result = thesis
+    scenario, plan, _ = thesis
     careful = scvx(scenario_problem(scenario), SCvxSettings(tr_weight=1.0, max_iterations=60,
                                                             cost_stall=1e-4, tolerance=1e-4))
     assert careful.converged
