@@ -425,6 +425,17 @@ class FunnelSDP:
                 st.static_regularization_constant = 1e-7
                 sol = clarabel.DefaultSolver(P, self.q, A, b, self.cones, st).solve()
                 status = str(sol.status)
+            if status in ("NumericalError", "InsufficientProgress"):
+                # last resort: stronger regularisation, more equilibration, shorter steps
+                if self.on_retry is not None:
+                    self.on_retry(f"{status} after {sol.iterations} its; retrying regularised")
+                st.direct_solve_method = "faer"
+                st.static_regularization_constant = 1e-6
+                st.equilibrate_max_iter = 50
+                st.max_step_fraction = 0.9
+                st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = max(tol, 1e-7)
+                sol = clarabel.DefaultSolver(P, self.q, A, b, self.cones, st).solve()
+                status = str(sol.status)
             z = np.asarray(sol.x)
             iters, obj = int(sol.iterations), float(sol.obj_val)
         elif solver == "scs":
