@@ -72,8 +72,11 @@ def box_ellipsoid(lower: np.ndarray, upper: np.ndarray, center: np.ndarray) -> n
     """
     d = np.minimum(np.asarray(upper) - center, center - np.asarray(lower))
     if np.any(d <= 0):
-        bad = np.argwhere(d <= 0)[0]
-        raise InfeasibleReference(f"reference on or outside the feasible box at index {tuple(bad)}")
+        bad = tuple(int(i) for i in np.argwhere(d <= 0)[0])
+        where = f"node {bad[0]}, component {bad[-1]}" if len(bad) == 2 else f"component {bad[-1]}"
+        raise InfeasibleReference(
+            f"reference on or outside the feasible box of (4.2) at {where} (no room for a "
+            "funnel; e.g. initial mass equal to the wet mass)")
     return d[..., :, None] ** 2 * np.eye(d.shape[-1])
 
 
@@ -149,6 +152,11 @@ def feasible_ellipsoids(x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
         lat = np.linalg.norm(u_ref[:, :2], axis=1)
         room = np.minimum(room, (math.tan(g) * u_ref[:, 2] - lat) * math.cos(g))
     du[:, :3] = np.minimum(du[:, :3], room[:, None])
-    r_max = box_ellipsoid(np.maximum(ulo, u_ref - du), np.minimum(uhi, u_ref + du), u_ref)
+    # an input without range (torque_max = 0: no RCS) is not a funnel input: zero width
+    fixed = uhi - ulo <= 0
+    lo_u, hi_u = np.maximum(ulo, u_ref - du), np.minimum(uhi, u_ref + du)
+    lo_u[:, fixed], hi_u[:, fixed] = u_ref[:, fixed] - 1.0, u_ref[:, fixed] + 1.0
+    r_max = box_ellipsoid(lo_u, hi_u, u_ref)
+    r_max[:, fixed, :] = 0.0
     assert q_max.shape[1:] == (NX, NX) and r_max.shape[1:] == (NU, NU)
     return q_max, r_max

@@ -44,15 +44,19 @@ class FunnelSettings:
     lambda_w : float
         λ_w of the robust condition (3.86).
     w_vc : float
-        Virtual-control weight w_vc of the regularised inner problem (3.73).
+        Virtual-control weight w_vc of the regularised inner problem (3.73). The closed form
+        used (:mod:`guidance.funnel.lipschitz`) is its solution for every w_vc above
+        1/(σ_min(E) ||q||); the virtual control it leaves is reported.
     lmi_margin : float
         Strictness margin: every LMI is imposed as ≤ -margin·I in scaled units, so the
         certificate check (≥ -1e-7 after rescaling) passes with the solver's residuals.
     certificate_tol : float
         Required minimum of the rescaled extreme eigenvalue of every LMI (task: 1e-7).
     inner_solver : str
-        Solver of the inner γ-iterations: ``"clarabel"`` (accurate) or ``"scs"`` (cheap). The
+        Solver of the inner γ-iterations: ``"clarabel"`` (accurate, default) or ``"scs"``. The
         final funnel is always solved by Clarabel and passed through the certificate check.
+        Measured on the thesis case: SCS does not reach 1e-4 in 20 000 iterations (≈ 50 s at
+        N = 10) and its point fails the certificate, so Clarabel is the default.
     dx_* : float
         Deviation bounds δx_ub of eq. (4.3) (mass kg, position m, velocity m/s, Euler deg,
         ω deg/s); ``dxf_*`` the tighter terminal bounds δx_ub,f; ``du_*`` the input deviation
