@@ -30,6 +30,15 @@ Adaptation (beyond the thesis' fixed initial weights; it makes convergence fast 
   default: the thesis' fixed w_ν), and a numerically failed subproblem is retried once with
   w_tr × ``tr_weight_retry``.
 * the trust-region term of s is counted N times (s is part of every z_k in (3.32)).
+
+Speed (the thesis case in ~0.15 s, ``tools/bench_planner.py``):
+
+* virtual control on demand: each subproblem is first solved without ν (the KKT system
+  shrinks from ~3550 to ~2050 rows and columns); ν and its penalty are added only after an
+  infeasible subproblem or a rejected step (without ν the trust region cannot shorten a step
+  the linearised dynamics force), and dropped again once an iteration no longer uses them;
+* intermediate subproblems are solved to Clarabel gap 1e-5 / feasibility 1e-6; the closing
+  iterations and the final solution at the full default accuracy.
 """
 
 from __future__ import annotations
