@@ -245,11 +245,14 @@ class ClarabelSession:
 
 def loose_settings(gap: float, feas: float, verbose: bool = False) -> clarabel.DefaultSettings:
     """:func:`default_settings` with the duality-gap tolerances (absolute and relative) ``gap``
-    and the feasibility tolerance ``feas``: fewer interior-point iterations for intermediate
-    SCvx subproblems, whose solutions only need to be good search steps."""
+    and the feasibility tolerance ``feas``, and without iterative refinement of the KKT solves:
+    fewer and cheaper interior-point iterations for intermediate SCvx subproblems, whose
+    solutions only need to be good search steps. (Clarabel's termination tests the true
+    residuals, so a less accurate KKT solve can only slow it down, never pass a wrong answer.)"""
     settings = default_settings(verbose)
     settings.tol_gap_abs = settings.tol_gap_rel = gap
     settings.tol_feas = feas
+    settings.iterative_refinement_enable = False
     return settings
 
 

@@ -37,8 +37,9 @@ Speed (the thesis case in ~0.15 s, ``tools/bench_planner.py``):
   shrinks from ~3550 to ~2050 rows and columns); ν and its penalty are added only after an
   infeasible subproblem or a rejected step (without ν the trust region cannot shorten a step
   the linearised dynamics force), and dropped again once an iteration no longer uses them;
-* intermediate subproblems are solved to Clarabel gap 1e-5 / feasibility 1e-6; the closing
-  iterations and the final solution at the full default accuracy.
+* intermediate subproblems are solved to Clarabel gap 1e-5 / feasibility 1e-6 without
+  iterative refinement; the closing iterations, any retry and the final solution at the full
+  default accuracy.
 """
 
 from __future__ import annotations
@@ -175,9 +176,10 @@ class SCvxSettings:
         ν is kept until an iteration no longer needs it. With an exact penalty w_ν both give the
         same iterates whenever the subproblem without ν is feasible.
     loose_gap, loose_feas : float
-        Clarabel gap / feasibility tolerances of the intermediate subproblems (0: always the
-        tight defaults). The subproblem of the closing phase, and any subproblem whose loose
-        solution meets the stopping rule, is solved with the tight defaults, so the returned
+        Clarabel gap / feasibility tolerances of the intermediate subproblems, solved without
+        iterative refinement (``loose_gap = 0``: always the tight defaults). The subproblems of
+        the closing phase, retries of numerical failures, and any subproblem whose loose
+        solution meets the stopping rule are solved with the tight defaults, so the returned
         trajectory has full solver accuracy.
     """
 
@@ -405,6 +407,7 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
         sol, var = solve(w_tr, tight)
         if not sol.ok and sol.status not in ("PrimalInfeasible", "DualInfeasible"):
             w_tr *= cfg.tr_weight_retry
+            tight = True  # a numerical failure is retried at full accuracy, stiffer
             sol, var = solve(w_tr, tight)
         if sol.ok and not tight and _meets_stopping_rule(sol, var, ref, sc, cfg):
             tight = True
