@@ -340,7 +340,8 @@ def constraint_violations(problem: LandingProblem, traj: Trajectory) -> dict[str
 
     Uses the exact (nonconvex) forms: (3.12) tilt and (3.14) thrust lower bound without
     linearisation, (3.17) with Δt_k = t_{k+1} - t_k and the smaller F_z of the interval.
-    A value ≤ 0 means satisfied. Units: kg, rad, m/s, rad/s, N, N/s, rad/s, N m.
+    A value ≤ 0 means satisfied. Units: kg, m (approach: eq. (3.11) as written), rad, m/s, rad/s,
+    N, N/s, rad/s, N m.
 
     Parameters
     ----------
@@ -361,9 +362,10 @@ def constraint_violations(problem: LandingProblem, traj: Trajectory) -> dict[str
     ninf = -np.inf
     r = x[:, 1:4]
     if c.approach_angle_max_deg is not None:
-        ang = np.arctan2(np.linalg.norm(r[:, :2], axis=1), r[:, 2])
-        keep = np.linalg.norm(r, axis=1) > 1e-6
-        out["approach (3.11)"] = float(np.max(ang[keep] - math.radians(c.approach_angle_max_deg), initial=ninf))
+        # eq. (3.11) as written, in metres: well conditioned at the cone's apex (a target at the
+        # pad origin), where the angle of a round-off-sized r is noise
+        cos_g = math.cos(math.radians(c.approach_angle_max_deg))
+        out["approach (3.11)"] = float(np.max(np.linalg.norm(r, axis=1) * cos_g - r[:, 2]))
     else:
         out["approach (3.11)"] = ninf
     tilt = np.arccos(np.clip(np.cos(x[:, _PHI]) * np.cos(x[:, _THETA]), -1.0, 1.0))
@@ -405,7 +407,7 @@ def constraint_tolerances(problem: LandingProblem) -> dict[str, float]:
     fmax = c.thrust_max
     return {
         "mass (3.10)": 1e-3,
-        "approach (3.11)": 1e-6,
+        "approach (3.11)": 1e-5,  # m
         "tilt (3.12)": 1e-4,
         "speed (3.13)": 1e-5,
         "omega (3.13)": 1e-6,
