@@ -8,36 +8,19 @@ the constraints (3.10)-(3.18) are evaluated at every node in their exact, unconv
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
 
 from guidance.conic import NONNEG, ZERO, ConicProgram
-from guidance.dynamics import dynamics
-from guidance.foh import foh
+from guidance.integrate import rk4_foh
 from guidance.landing import constraint_tolerances, constraint_violations
 from guidance.scvx import Scaling, SCvxSettings, Trajectory, Variables, scvx
 from pdgsim.planning import random_initial_condition, scenario_problem, solve_scenario
 from pdgsim.scenario import load_scenario
 
 SCEN = "scenarios/{}.toml"
-
-
-def rk4_flight(problem, traj, substeps=20):
-    """Independent fine-step RK4 of ẋ = f(x, u_FOH(t)) from x0; the state at t_f."""
-    t, x = traj.t, problem.x0.copy()
-    for k in range(len(t) - 1):
-        h = (t[k + 1] - t[k]) / substeps
-        for i in range(substeps):
-            ta = t[k] + i * h
-            ua, um, ub = foh(t, traj.u, ta), foh(t, traj.u, ta + 0.5 * h), foh(t, traj.u, ta + h)
-            k1 = dynamics(x, ua, problem.params)
-            k2 = dynamics(x + 0.5 * h * k1, um, problem.params)
-            k3 = dynamics(x + 0.5 * h * k2, um, problem.params)
-            k4 = dynamics(x + h * k3, ub, problem.params)
-            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
 
 
 def assert_lands(scenario, result):
@@ -47,7 +30,7 @@ def assert_lands(scenario, result):
     last = result.history[-1]
     assert last.step < scenario.planner.tolerance  # stopping rule (3.36)
     assert last.virtual_control < 1e-5
-    xe = rk4_flight(problem, result.trajectory)
+    xe = rk4_foh(problem.x0, result.trajectory.t, result.trajectory.u, problem.params)[-1]
     xf = problem.xf
     assert np.linalg.norm(xe[1:4] - xf[1:4]) <= 1.0
     assert np.linalg.norm(xe[4:7] - xf[4:7]) <= 0.2
@@ -151,7 +134,8 @@ class MinTimeCart:
     distance 1 in minimum time. Bang-bang optimum: t_f = 2."""
 
     nodes: int = 21
-    scaling: Scaling = Scaling(Px=np.ones(2), px=np.zeros(2), Pu=np.ones(1), pu=np.zeros(1), ps=3.0)
+    scaling: Scaling = field(default_factory=lambda: Scaling(
+        Px=np.ones(2), px=np.zeros(2), Pu=np.ones(1), pu=np.zeros(1), ps=3.0))
 
     def dynamics(self, x, u):
         return np.stack([x[..., 1], u[..., 0]], -1)

@@ -17,8 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from guidance.dynamics import dynamics
-from guidance.foh import foh
+from guidance.integrate import rk4_foh
 from guidance.landing import constraint_tolerances, constraint_violations
 from pdgsim.planning import FAMILIES, random_initial_condition, scenario_problem, solve_scenario
 from pdgsim.scenario import load_scenario
@@ -26,26 +25,11 @@ from pdgsim.scenario import load_scenario
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
 
-def rk4_terminal(problem, traj, substeps: int = 50) -> np.ndarray:
-    """Fine-step RK4 of ẋ = f(x, u_FOH(t)) from x0 over the plan; the final state."""
-    t, x = traj.t, problem.x0.copy()
-    for k in range(len(t) - 1):
-        h = (t[k + 1] - t[k]) / substeps
-        for i in range(substeps):
-            ta = t[k] + i * h
-            ua, um, ub = foh(t, traj.u, ta), foh(t, traj.u, ta + 0.5 * h), foh(t, traj.u, ta + h)
-            k1 = dynamics(x, ua, problem.params)
-            k2 = dynamics(x + 0.5 * h * k1, um, problem.params)
-            k3 = dynamics(x + 0.5 * h * k2, um, problem.params)
-            k4 = dynamics(x + h * k3, ub, problem.params)
-            x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return x
-
-
 def check(scenario, result) -> tuple[float, float, float, bool]:
     """(position error m, velocity error m/s, attitude error deg, constraints ok)."""
     problem = scenario_problem(scenario)
-    xe = rk4_terminal(problem, result.trajectory)
+    xe = rk4_foh(problem.x0, result.trajectory.t, result.trajectory.u, problem.params,
+                 substeps=50)[-1]
     xf = problem.xf
     viol = constraint_violations(problem, result.trajectory)
     tol = constraint_tolerances(problem)
