@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pdgsim.errors import BadInput
 from guidance.dynamics import NU, NX
+from pdgsim.errors import BadInput
 
 
 class PlanFileError(BadInput):

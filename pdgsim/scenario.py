@@ -24,11 +24,12 @@ from typing import Any
 import numpy as np
 import tomli_w
 
+from guidance.funnel.settings import RANGES as FUNNEL_RANGES
+from guidance.funnel.settings import FunnelSettings
+from guidance.params import Constraints, Environment, PlannerSettings, Vehicle
 from pdgsim.errors import BadInput
 from pdgsim.plant_settings import PLANT_RANGES, PlantSettings
 from pdgsim.wind import WIND_RANGES, WindSettings
-from guidance.params import Constraints, Environment, PlannerSettings, Vehicle
-from guidance.funnel.settings import RANGES as FUNNEL_RANGES, FunnelSettings
 
 Vec3 = tuple[float, float, float]
 

@@ -12,7 +12,6 @@ import math
 import numpy as np
 import pytest
 
-from guidance.dynamics import dynamics
 from pdgsim.controllers import make_controller
 from pdgsim.errors import JobFailed
 from pdgsim.funnelplan import add_funnel, synthesize_for_plan

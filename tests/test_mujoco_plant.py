@@ -416,7 +416,7 @@ def test_wind_gusts_have_the_dryden_statistics():
     t = np.arange(0.0, 4000.0, 0.05)
     g = np.array([field(ti) for ti in t]) - settings.velocity
     assert np.all(np.abs(g.std(axis=0) - 2.0) < 0.15)
-    lag = int(round(2.0 / 0.05))  # τ = L / V = 2 s: correlation e^-1
+    lag = round(2.0 / 0.05)  # τ = L / V = 2 s: correlation e^-1
     rho = (g[:-lag] * g[lag:]).mean(axis=0) / g.var(axis=0)
     assert np.all(np.abs(rho - math.exp(-1.0)) < 0.08)
     again = WindField(settings, np.random.default_rng(11))

@@ -14,18 +14,13 @@ import argparse
 import statistics
 import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import numpy as np  # noqa: E402
-
-from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed  # noqa: E402
-from guidance.funnel.synthesis import format_projection, synthesize_funnel  # noqa: E402
-from pdgsim.disturbance import disturbance_bounds  # noqa: E402
-from pdgsim.funnelplan import funnel_settings  # noqa: E402
-from pdgsim.planning import plan_scenario  # noqa: E402
-from pdgsim.scenario import load_scenario  # noqa: E402
+from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed
+from guidance.funnel.synthesis import format_projection, synthesize_funnel
+from pdgsim.disturbance import disturbance_bounds
+from pdgsim.funnelplan import funnel_settings
+from pdgsim.planning import plan_scenario
+from pdgsim.scenario import load_scenario
 
 
 def _stats(values: list[float]) -> str:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidance.dynamics import NU, NX, F, M, TH, V, W
+from guidance.dynamics import NU, NX, TH, F, M, V, W
 
 #: The nine channels of thesis §4.2.1: (name, input (``"x"`` state / ``"u"`` control, slice),
 #: output rows of η̇).

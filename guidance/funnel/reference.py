@@ -68,7 +68,6 @@ def dense_reference(t_nodes: np.ndarray, x_nodes: np.ndarray, u_nodes: np.ndarra
     t_nodes = np.asarray(t_nodes, float)
     x_nodes = np.asarray(x_nodes, float)
     u_nodes = np.asarray(u_nodes, float)
-    N = len(t_nodes)
     h = np.diff(t_nodes) / substeps  # (N-1,)
     u0, u1 = u_nodes[:-1], u_nodes[1:]
 

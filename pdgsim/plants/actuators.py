@@ -50,7 +50,7 @@ class ActuatorLimits:
 
     @classmethod
     def from_constraints(cls, c: Constraints, lag_s: float = 0.0,
-                         rate_form: str = "thesis") -> "ActuatorLimits":
+                         rate_form: str = "thesis") -> ActuatorLimits:
         """Actuator limits from the thesis constraint table (§3.3, eqs. 3.14-3.18)."""
         rad = (lambda v: None if v is None else math.radians(v))
         return cls(

@@ -50,9 +50,9 @@ from guidance.dynamics import NX, aerodynamic_force
 from guidance.params import model_params
 from pdgsim.disturbance import DisturbanceSchedule
 from pdgsim.errors import BadInput
+from pdgsim.plant_settings import PlantSettings
 from pdgsim.plants.actuators import RATE_FORMS, ActuatorLimits, Actuators
 from pdgsim.plants.base import Event
-from pdgsim.plant_settings import PlantSettings
 from pdgsim.scenario import Scenario
 from pdgsim.wind import WindField, WindSettings
 
