@@ -13,6 +13,7 @@ To add a section: define its frozen dataclass (defaults filled in) and register 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import tomllib
 import types
@@ -22,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomli_w
 
 from guidance.funnel.settings import RANGES as FUNNEL_RANGES
 from guidance.funnel.settings import FunnelSettings
@@ -392,12 +392,22 @@ def _check_contradictions(s: Scenario) -> None:
 # ----------------------------------------------------------------------------- output
 
 
-def _plain(value: Any) -> Any:
+def _toml_value(value: Any) -> str:
+    """One TOML value for the scalar and flat-array types of scenario fields."""
     if value is None:
-        return False
+        return "false"  # a disabled constraint
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ("nan" if value != value else
+                                                         ("inf" if value > 0 else "-inf"))
+    if isinstance(value, str):
+        return json.dumps(value)  # a TOML basic string
     if isinstance(value, tuple):
-        return [_plain(v) for v in value]
-    return value
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} as a scenario value")
 
 
 def to_toml(s: Scenario) -> str:
@@ -405,8 +415,9 @@ def to_toml(s: Scenario) -> str:
 
     ``loads_scenario(to_toml(s))`` reproduces ``s`` (apart from ``source``).
     """
-    doc: dict[str, Any] = {"seed": s.seed}
+    lines = [f"seed = {s.seed}"]
     for name in SECTIONS:
         obj = s.section(name)
-        doc[name] = {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    return tomli_w.dumps(doc)
+        lines += ["", f"[{name}]"]
+        lines += [f"{f.name} = {_toml_value(getattr(obj, f.name))}" for f in dataclasses.fields(obj)]
+    return "\n".join(lines) + "\n"

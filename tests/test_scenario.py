@@ -40,8 +40,10 @@ def test_no_rcs_scenario_disables_what_it_says() -> None:
 
 @pytest.mark.parametrize("name", ["thesis.toml", "divert_no_rcs.toml"])
 def test_resolved_toml_round_trips(name: str) -> None:
-    s = load_scenario(SCENARIOS / name)
-    assert loads_scenario(to_toml(s)) == s
+    s = load_scenario(SCENARIOS / name, ['plant.rate_limits="physical"', "initial.mass=29999.5"])
+    text = to_toml(s)
+    assert loads_scenario(text) == s
+    assert 'rate_limits = "physical"' in text and "position = [" in text
 
 
 def test_overrides_apply_in_order_and_parse_toml_values(thesis_path: Path) -> None:
