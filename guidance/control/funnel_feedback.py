@@ -78,6 +78,10 @@ def saturate(u: np.ndarray, constraints: Constraints) -> tuple[np.ndarray, bool]
     """Limit a control to the actuators: F_min ≤ ||F|| ≤ F_max, gimbal angle ≤ δ_max (3.13)-(3.14),
     |τ_i| ≤ τ_max.
 
+    A thrust outside the gimbal cone goes to the nearest point of the cone (Euclidean), then its
+    magnitude is clipped to [F_min, F_max] along that direction (a zero thrust becomes F_min
+    along z_B).
+
     Returns
     -------
     u_sat : (6,);  clipped : whether anything was changed
@@ -89,15 +93,16 @@ def saturate(u: np.ndarray, constraints: Constraints) -> tuple[np.ndarray, bool]
     if c.gimbal_max_deg is not None:
         tan_max = math.tan(math.radians(c.gimbal_max_deg))
         lat = math.hypot(f[0], f[1])
-        fz = max(f[2], 0.0)
-        if lat > tan_max * fz + 1e-9:
-            # project onto the cone boundary keeping the thrust magnitude's axial part
-            if f[2] <= 0.0:
-                f[:] = [0.0, 0.0, max(np.linalg.norm(f), c.thrust_min)]
+        if lat > tan_max * f[2] + 1e-9:
+            # nearest point of the cone {lat ≤ tan δ_max f_z}: keeps the lateral (attitude)
+            # authority when the axial part is small or negative
+            s = (f[2] + tan_max * lat) / (1.0 + tan_max**2)
+            if s <= 0.0 or lat <= 0.0:
+                f[:] = [0.0, 0.0, 0.0]
             else:
-                scale = tan_max * fz / lat
-                f[0] *= scale
-                f[1] *= scale
+                f[0] *= tan_max * s / lat
+                f[1] *= tan_max * s / lat
+                f[2] = s
             clipped = True
     norm = float(np.linalg.norm(f))
     if norm > c.thrust_max:

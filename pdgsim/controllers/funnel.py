@@ -2,10 +2,34 @@
 
 u = ū + K(t)(x - x̄(t)) with K(t) = Y(t) Q(t)⁻¹ from the interpolated Q, Y of the plan file. The
 feed-forward is the mean of the FOH ū over the coming hold (as the open-loop controller), the
-feedback uses the state at the sample. The command is limited to the actuators (thrust
-magnitude, gimbal cone, RCS torque); when it had to be clipped the update carries the
-``"saturation"`` event and status ``"saturated"``. Every update reports V(t) = ηᵀQ(t)⁻¹η, which
-the runner logs on ``/pdg/funnel``.
+feedback uses the state at the sample. V(t) = ηᵀQ(t)⁻¹η is reported with every update (the
+runner logs it on ``/pdg/funnel``).
+
+The command respects every actuator limit the scenario states, so that what the controller
+commands is what a physical actuator delivers and its limiter never fights the controller:
+
+1. **saturation** (:func:`guidance.control.funnel_feedback.saturate`): thrust magnitude
+   [F_min, F_max] (3.14), gimbal cone δ ≤ δ_max (3.16), RCS torque per axis (3.18);
+2. **rate limits** (``rate_limits=True``; off by default, see the class): throttle and gimbal
+   rate, eq. (3.17), from the controller's own previous command over the coming hold, by the same
+   :class:`pdgsim.plants.actuators.Actuators` model the MuJoCo plant applies (in the form the
+   scenario's ``[plant] rate_limits`` names, no lag). The previous command is the actuator state:
+   the law has no integrator, so there is nothing else to wind up. A call at a time not later
+   than the previous one starts afresh (the first command of a run is not rate limited, as the
+   plant's first actuator output).
+
+Status per update: ``"ok"``, ``"saturated"`` or ``"rate_limited"`` (both: ``"saturated"``);
+``/pdg/solver`` also carries ``saturated``, ``rate_limited`` (bool) and ``u_law`` (the
+unlimited law (3.66)). The events ``"saturation"`` and ``"rate_limit"`` are emitted when a
+limiter becomes active (not at every sample while it stays active).
+
+Rate limits and the funnel: the synthesis (thesis §3.5) does not model (3.17), and the SCvx
+reference of the thesis case rides the throttle-rate limit (|Ḟ_z| = Ḟ_max on 28 of 29 intervals
+at N = 30), so the feedback has no rate authority left in one direction and the rate-limited
+plant diverges from inside the entry (limiting here or in the plant is the same operation). A
+plan made with a rate margin (e.g. ``pdgsim plan ... --set constraints.throttle_rate_max=6.0e4
+--set constraints.gimbal_rate_max_deg=7.5``) and flown with the full limits lands
+(``tests/test_funnel_truth_plant.py``).
 """
 
 from __future__ import annotations
@@ -20,22 +44,32 @@ from pdgsim.controllers.base import ControlUpdate
 from pdgsim.controllers.open_loop import foh_hold_mean
 from pdgsim.errors import BadInput
 from pdgsim.planfile import Plan
+from pdgsim.plants.actuators import ActuatorLimits, Actuators
 from pdgsim.scenario import Scenario
+
+#: Relative tolerance below which a rate-limited command counts as unchanged.
+_RATE_TOL = 1e-9
 
 
 class FunnelController:
-    """Funnel feedback (3.66) on ``plan`` (which must carry Q, Y).
+    """Funnel feedback (3.66) on ``plan`` (which must carry Q, Y), limited to the actuators.
 
     Parameters
     ----------
     plan : Plan with a funnel
-    scenario : Scenario (vehicle, environment for the reference; constraints for saturation;
-        ``sim.sample_rate_hz`` for the hold period)
+    scenario : Scenario (vehicle, environment for the reference; constraints for saturation and
+        rate limits; ``sim.sample_rate_hz`` for the hold period)
+    rate_limits : bool
+        Apply the throttle/gimbal rate limits (3.17) to the command. Default False: the thesis
+        law on the analytic model (which has no rate limits) saturates only; pass True for a
+        plant with rate-limited actuators (the MuJoCo plant), so that the command is what the
+        plant delivers.
     """
 
     name = "funnel"
 
-    def __init__(self, plan: Plan, scenario: Scenario, **options: object):
+    def __init__(self, plan: Plan, scenario: Scenario, rate_limits: bool = False,
+                 **options: object):
         if not plan.has_funnel:
             raise BadInput("--plan: the funnel controller needs a plan with a funnel "
                            "(pdgsim plan SCENARIO --funnel --out plan.npz)")
@@ -45,15 +79,47 @@ class FunnelController:
         self._u = np.asarray(plan.u, float)
         self._constraints = scenario.constraints
         self._period = 1.0 / scenario.sim.sample_rate_hz
+        self._actuators: Actuators | None = None
+        if rate_limits:
+            form = getattr(scenario.extra.get("plant"), "rate_limits", "thesis")
+            self._actuators = Actuators(
+                ActuatorLimits.from_constraints(scenario.constraints, rate_form=form))
+        self._t_prev: float | None = None
+        self._active = (False, False)  # saturated, rate limited at the previous update
+
+    def _hold(self, t: float) -> float:
+        """Length of the coming hold (the runner ends a hold at the plan's final time)."""
+        t_f = float(self._t[-1])
+        if t < t_f and t + self._period > t_f:
+            return t_f - t
+        return self._period
 
     def update(self, t: float, x: np.ndarray) -> ControlUpdate:
-        """u = mean ū over the hold + K(t)(x - x̄(t)), saturated; V(t) reported."""
+        """u = mean ū over the hold + K(t)(x - x̄(t)), saturated and rate limited; V(t) reported."""
         start = time.perf_counter()
+        fresh = self._t_prev is None or t <= self._t_prev
+        if fresh:
+            self._active = (False, False)
         b = min(t + self._period, self._t[-1])
         u_ff = foh_hold_mean(self._t, self._u, t, b) if b > t else None
-        u, x_ref, u_ref, V = self._law.control(t, x, u_ff)
-        u_sat, clipped = saturate(u, self._constraints)
+        u_law, x_ref, u_ref, V = self._law.control(t, x, u_ff)
+        u, saturated = saturate(u_law, self._constraints)
+        limited = False
+        if self._actuators is not None:
+            if fresh:
+                self._actuators.reset()
+            u_rate = self._actuators.update(u, self._hold(t))
+            scale = max(1.0, float(np.abs(u).max()))
+            limited = bool(np.abs(u_rate - u).max() > _RATE_TOL * scale)
+            u = u_rate
+        self._t_prev = float(t)
+        events = tuple(name for name, now, before in
+                       (("saturation", saturated, self._active[0]),
+                        ("rate_limit", limited, self._active[1])) if now and not before)
+        self._active = (saturated, limited)
+        status = "saturated" if saturated else "rate_limited" if limited else "ok"
         return ControlUpdate(
-            u=u_sat, x_ref=x_ref, u_ref=u_ref, status="saturated" if clipped else "ok",
+            u=u, x_ref=x_ref, u_ref=u_ref, status=status,
             solve_time_s=time.perf_counter() - start, V=V,
-            events=("saturation",) if clipped else ())
+            info={"saturated": saturated, "rate_limited": limited, "u_law": u_law.tolist()},
+            events=events)
