@@ -371,6 +371,23 @@ class FunnelSDP:
         self.direct_method = "faer"
         self.chordal = False
         self.on_retry = None
+        # Clarabel settings tried in turn on NumericalError / InsufficientProgress
+        # (static regularisation 1e-7: the default 1e-8 stalls on these SDPs). Measured on the
+        # thesis case (N = 30): the channel SDP stalls after 9 iterations with "default" and
+        # "with qdldl" and solves with stronger equilibration and shorter steps ("equilibrated",
+        # 38 iterations, certificate passes); regularisation 1e-6 solves too, but at N = 5 its
+        # point misses the certificate, so it stays the last resort. The γ = 0 SDP solves
+        # with "default".
+        default = ("default", {"static_regularization_constant": 1e-7})
+        sequential = ("with qdldl", {"static_regularization_constant": 1e-7,
+                                     "direct_solve_method": "qdldl"})
+        equilibrated = ("equilibrated", {"static_regularization_constant": 1e-7,
+                                         "equilibrate_max_iter": 50, "max_step_fraction": 0.9})
+        regularised = ("regularised", {"static_regularization_constant": 1e-6,
+                                       "equilibrate_max_iter": 50, "max_step_fraction": 0.9,
+                                       "tol_min": 1e-7})
+        self.clarabel_attempts = ((default, sequential, regularised) if not with_channels
+                                  else (equilibrated, default, sequential, regularised))
 
     # ------------------------------------------------------------------ data for one solve
 
@@ -408,34 +425,25 @@ class FunnelSDP:
         P = sp.csc_matrix((self.nvar, self.nvar))
         t0 = time.perf_counter()
         if solver == "clarabel":
-            st = clarabel.DefaultSettings()
-            st.verbose = verbose
-            st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = tol
-            st.max_iter = max_iter
-            st.direct_solve_method = self.direct_method
-            st.chordal_decomposition_enable = self.chordal
-            st.static_regularization_constant = 1e-7  # the default 1e-8 stalls on these SDPs
-            sol = clarabel.DefaultSolver(P, self.q, A, b, self.cones, st).solve()
-            status = str(sol.status)
-            if status in ("NumericalError", "InsufficientProgress"):
-                # retry once with the sequential LDL and stronger regularisation
-                if self.on_retry is not None:
-                    self.on_retry(f"{status} after {sol.iterations} its; retrying with qdldl")
-                st.direct_solve_method = "qdldl"
-                st.static_regularization_constant = 1e-7
+            sol = None
+            for name, opts in self.clarabel_attempts:
+                if sol is not None and self.on_retry is not None:
+                    self.on_retry(f"{status} after {sol.iterations} its; retrying {name}")
+                st = clarabel.DefaultSettings()
+                st.verbose = verbose
+                st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = max(tol, opts.get("tol_min", 0.0))
+                st.max_iter = max_iter
+                st.direct_solve_method = opts.get("direct_solve_method", self.direct_method)
+                st.chordal_decomposition_enable = self.chordal
+                st.static_regularization_constant = opts["static_regularization_constant"]
+                if "equilibrate_max_iter" in opts:
+                    st.equilibrate_max_iter = opts["equilibrate_max_iter"]
+                if "max_step_fraction" in opts:
+                    st.max_step_fraction = opts["max_step_fraction"]
                 sol = clarabel.DefaultSolver(P, self.q, A, b, self.cones, st).solve()
                 status = str(sol.status)
-            if status in ("NumericalError", "InsufficientProgress"):
-                # last resort: stronger regularisation, more equilibration, shorter steps
-                if self.on_retry is not None:
-                    self.on_retry(f"{status} after {sol.iterations} its; retrying regularised")
-                st.direct_solve_method = "faer"
-                st.static_regularization_constant = 1e-6
-                st.equilibrate_max_iter = 50
-                st.max_step_fraction = 0.9
-                st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = max(tol, 1e-7)
-                sol = clarabel.DefaultSolver(P, self.q, A, b, self.cones, st).solve()
-                status = str(sol.status)
+                if status not in ("NumericalError", "InsufficientProgress"):
+                    break
             z = np.asarray(sol.x)
             iters, obj = int(sol.iterations), float(sol.obj_val)
         elif solver == "scs":
