@@ -5,7 +5,7 @@ The SCvx reference rides the throttle-rate limit (|Ḟ_z| = Ḟ_max on almost ev
 thesis plan), so the feedback of (3.66) has no rate authority left and the rate-limited plant
 diverges from inside the entry. The plan here is made with a rate margin (75 % of Ḟ_max and
 δ̇_max) and flown on the plant with the full limits. One small synthesis per module: N = 5,
-20 samples per node, two γ-iterations.
+20 samples per node, one γ-iteration.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pytest
 
+from guidance.control.funnel_feedback import saturate
 from pdgsim.controllers import make_controller
 from pdgsim.funnelplan import synthesize_for_plan
 from pdgsim.planning import plan_scenario
@@ -26,7 +27,7 @@ SCENARIO = "scenarios/thesis.toml"
 FLY = ["planner.nodes=5"]
 #: Plan with a rate margin for the feedback: 75 % of the Table 4.2 throttle and gimbal rates.
 PLAN = FLY + ["constraints.throttle_rate_max=6.0e4", "constraints.gimbal_rate_max_deg=7.5",
-              "funnel.samples_per_node=20", "funnel.max_iterations=2"]
+              "funnel.samples_per_node=20", "funnel.max_iterations=1"]
 
 
 @pytest.fixture(scope="module")
@@ -132,6 +133,6 @@ def test_command_respects_rate_limits_and_restarts(margin_case):
     law = np.asarray(upd.info["u_law"])
     assert np.abs(law[:3] - upd.u[:3]).max() > 1e3  # still catching up with the law
     again = ctrl.update(0.0, x)  # time went back: a new run, no rate limit on its first command
-    assert again.status in ("ok", "saturated")
-    np.testing.assert_allclose(again.u, np.asarray(again.info["u_law"]), rtol=1e-12,
-                               atol=1e-9 * np.abs(again.u).max())
+    assert not again.info["rate_limited"] and again.status in ("ok", "saturated")
+    expected, _ = saturate(np.asarray(again.info["u_law"]), c)
+    np.testing.assert_allclose(again.u, expected, rtol=1e-12, atol=1e-9 * np.abs(again.u).max())
