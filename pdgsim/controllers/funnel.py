@@ -28,8 +28,8 @@ reference of the thesis case rides the throttle-rate limit (|Ḟ_z| = Ḟ_max on
 at N = 30), so the feedback has no rate authority left in one direction and the rate-limited
 plant diverges from inside the entry (limiting here or in the plant is the same operation). A
 plan made with a rate margin (e.g. ``pdgsim plan ... --set constraints.throttle_rate_max=6.0e4
---set constraints.gimbal_rate_max_deg=7.5``) and flown with the full limits lands
-(``tests/test_funnel_truth_plant.py``).
+--set constraints.gimbal_rate_max_deg=7.5``; measured at N = 30, 10 % suffices) and flown with
+the full limits lands from inside the entry (``tests/test_funnel_truth_plant.py``).
 """
 
 from __future__ import annotations
