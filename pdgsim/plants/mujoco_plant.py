@@ -57,7 +57,15 @@ from pdgsim.scenario import Scenario
 from pdgsim.wind import WindField, WindSettings
 
 #: The vehicle asset (MJCF); numbers that depend on the scenario are written by :func:`build_model`.
-ASSET = Path(__file__).resolve().parents[2] / "assets" / "rocket.xml"
+def _asset(name: str) -> Path:
+    """``assets/<name>`` of the source tree, or the copy installed as ``pdgsim/assets``."""
+    source = Path(__file__).resolve().parents[2] / "assets" / name
+    if source.exists():
+        return source
+    return Path(__file__).resolve().parents[1] / "assets" / name
+
+
+ASSET = _asset("rocket.xml")
 
 _LEGS = ("px", "nx", "py", "ny")
 _LEG_DIRS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
