@@ -15,6 +15,7 @@ import pytest
 from pdgsim.controllers import make_controller
 from pdgsim.errors import JobFailed
 from pdgsim.funnelplan import add_funnel, synthesize_for_plan
+from pdgsim.metrics import landing_check
 from pdgsim.planfile import load_plan, save_plan
 from pdgsim.planning import plan_scenario
 from pdgsim.plants import make_plant
@@ -81,10 +82,9 @@ def _boundary_states(plan, count, rng, scale=0.95):
 
 
 def _landed(scenario, x):
-    r_goal = np.asarray(scenario.target.position)
-    v_goal = np.asarray(scenario.target.velocity)
-    return (np.linalg.norm(x[1:4] - r_goal) <= 4.0 and np.all(np.abs(x[4:7] - v_goal) <= 1.0)
-            and np.all(np.abs(np.degrees(x[7:10])) <= 2.0) and np.all(np.abs(x[10:13]) <= 0.02))
+    """The thesis §4.5 criterion, as the report evaluates it."""
+    return landing_check(x, np.asarray(scenario.target.position),
+                         np.asarray(scenario.target.velocity)).success
 
 
 def test_invariance_by_simulation(small_case):

@@ -18,6 +18,7 @@ import pytest
 from guidance.control.funnel_feedback import saturate
 from pdgsim.controllers import make_controller
 from pdgsim.funnelplan import synthesize_for_plan
+from pdgsim.metrics import landing_check
 from pdgsim.planning import plan_scenario
 from pdgsim.plants import make_plant
 from pdgsim.runner import simulate
@@ -72,10 +73,9 @@ class _Tap:
 
 
 def _landed(scenario, x):
-    r_goal = np.asarray(scenario.target.position)
-    v_goal = np.asarray(scenario.target.velocity)
-    return (np.linalg.norm(x[1:4] - r_goal) <= 4.0 and np.all(np.abs(x[4:7] - v_goal) <= 1.0)
-            and np.all(np.abs(np.degrees(x[7:10])) <= 2.0) and np.all(np.abs(x[10:13]) <= 0.02))
+    """The thesis §4.5 criterion, as the report evaluates it."""
+    return landing_check(x, np.asarray(scenario.target.position),
+                         np.asarray(scenario.target.velocity)).success
 
 
 def test_mujoco_lands_from_inside_the_entry(margin_case):
