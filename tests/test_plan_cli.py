@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from pdgsim.cli import main
 from pdgsim.planfile import load_plan
@@ -71,15 +69,6 @@ def test_bad_input_exits_2(tmp_path, capsys):
     assert "planner.nodes" in capsys.readouterr().err
     assert main(["plan", str(tmp_path / "missing.toml"), "--out", str(out)]) == 2
     assert main(["plan", THESIS, "--out", str(tmp_path / "no" / "dir" / "plan.npz")]) == 2
-    assert not out.exists()
-
-
-@pytest.mark.skipif(importlib.util.find_spec("pdgsim.funnelplan") is not None,
-                    reason="funnel synthesis exists; its own tests cover --funnel")
-def test_funnel_flag_without_funnel_module(tmp_path, capsys):
-    out = tmp_path / "plan.npz"
-    assert main(["plan", THESIS, "--funnel", "--out", str(out)]) == 1
-    assert "funnel synthesis is not available yet" in capsys.readouterr().err
     assert not out.exists()
 
 

@@ -50,12 +50,8 @@ def run(args: argparse.Namespace) -> int:
                 detail += f" (last step {last.step:.2e}, tolerance {scenario.planner.tolerance:.1e})"
         raise JobFailed(f"SCvx did not converge: {reason}{detail}; no plan written")
     if args.funnel:
-        try:
-            from pdgsim.funnelplan import add_funnel
-        except ModuleNotFoundError as exc:
-            if exc.name != "pdgsim.funnelplan":
-                raise
-            raise JobFailed("funnel synthesis is not available yet") from None
+        from pdgsim.funnelplan import add_funnel  # cvxpy and the SDP machinery only when asked
+
         plan = add_funnel(plan, scenario)
     try:
         save_plan(plan, out)
