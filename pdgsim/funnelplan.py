@@ -97,6 +97,11 @@ def add_funnel(plan: Plan, scenario: Scenario, verbose: bool = True) -> Plan:
               f"{res.certificate.worst_margin:.3e} at {res.certificate.worst_constraint} "
               f"(required >= -{funnel_settings(scenario).certificate_tol:g}); the invariance "
               "guarantee does not hold for this funnel", file=sys.stderr, flush=True)
+    return with_funnel(plan, res)
+
+
+def with_funnel(plan: Plan, res: FunnelResult) -> Plan:
+    """``plan`` with the funnel fields of DESIGN.md filled from a synthesis result."""
     return dataclasses.replace(
         plan, Q=res.Q, Y=res.Y, K=res.K, alpha=float(res.alpha),
         gamma=np.asarray(res.gamma, float), funnel_time_s=float(res.time_s))

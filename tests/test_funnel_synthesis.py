@@ -14,7 +14,7 @@ import pytest
 
 from pdgsim.controllers import make_controller
 from pdgsim.errors import JobFailed
-from pdgsim.funnelplan import add_funnel, synthesize_for_plan
+from pdgsim.funnelplan import add_funnel, synthesize_for_plan, with_funnel
 from pdgsim.metrics import landing_check
 from pdgsim.planfile import load_plan, save_plan
 from pdgsim.planning import plan_scenario
@@ -32,10 +32,7 @@ def small_case():
     plan = plan_scenario(scenario)
     assert plan.converged
     result = synthesize_for_plan(plan, scenario, verbose=False)
-    import dataclasses
-
-    funnel = dataclasses.replace(plan, Q=result.Q, Y=result.Y, K=result.K, alpha=result.alpha,
-                                 gamma=result.gamma, funnel_time_s=result.time_s)
+    funnel = with_funnel(plan, result)
     return scenario, funnel, result
 
 

@@ -17,7 +17,7 @@ import pytest
 
 from guidance.control.funnel_feedback import saturate
 from pdgsim.controllers import make_controller
-from pdgsim.funnelplan import synthesize_for_plan
+from pdgsim.funnelplan import synthesize_for_plan, with_funnel
 from pdgsim.metrics import landing_check
 from pdgsim.planning import plan_scenario
 from pdgsim.plants import make_plant
@@ -38,10 +38,7 @@ def margin_case():
     assert plan.converged
     res = synthesize_for_plan(plan, plan_sc, verbose=False)
     assert res.certificate.passed
-    import dataclasses
-
-    funnel = dataclasses.replace(plan, Q=res.Q, Y=res.Y, K=res.K, alpha=res.alpha,
-                                 gamma=res.gamma, funnel_time_s=res.time_s)
+    funnel = with_funnel(plan, res)
     return load_scenario(SCENARIO, FLY), funnel
 
 

@@ -14,10 +14,10 @@ import math
 
 import numpy as np
 
-from guidance.dynamics import NX, dynamics
+from guidance.dynamics import dynamics
 from guidance.params import model_params
 from pdgsim.disturbance import DisturbanceSchedule
-from pdgsim.plants.base import Event
+from pdgsim.plants.base import Event, as_state
 from pdgsim.scenario import Scenario
 
 
@@ -56,9 +56,7 @@ class AnalyticPlant:
 
     def reset(self, x0: np.ndarray, t0: float = 0.0) -> None:
         """Put the vehicle in state ``x0`` (13,) at time ``t0``."""
-        x0 = np.array(x0, dtype=float)
-        if x0.shape != (NX,):
-            raise ValueError(f"x0 must have shape ({NX},), got {x0.shape}")
+        x0 = as_state(x0)
         self._x, self._t = x0, float(t0)
         self._events.clear()
         self._u = np.zeros(6)

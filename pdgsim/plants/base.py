@@ -22,6 +22,14 @@ class Event:
     data: dict[str, Any] = field(default_factory=dict)
 
 
+def as_state(x0: np.ndarray) -> np.ndarray:
+    """A float copy of a 13-state; ValueError for any other shape."""
+    x = np.array(x0, dtype=float)
+    if x.shape != (13,):
+        raise ValueError(f"x0 must have shape (13,), got {x.shape}")
+    return x
+
+
 @runtime_checkable
 class Plant(Protocol):
     """A vehicle that can be reset to a thesis state and advanced under a held control."""

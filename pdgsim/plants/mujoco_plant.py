@@ -52,9 +52,10 @@ from pdgsim.disturbance import DisturbanceSchedule
 from pdgsim.errors import BadInput
 from pdgsim.plant_settings import PlantSettings
 from pdgsim.plants.actuators import RATE_FORMS, ActuatorLimits, Actuators
-from pdgsim.plants.base import Event
+from pdgsim.plants.base import Event, as_state
 from pdgsim.scenario import Scenario
 from pdgsim.wind import WindField, WindSettings
+
 
 #: The vehicle asset (MJCF); numbers that depend on the scenario are written by :func:`build_model`.
 def _asset(name: str) -> Path:
@@ -285,9 +286,7 @@ class MujocoPlant:
 
     def reset(self, x0: np.ndarray, t0: float = 0.0) -> None:
         """Put the vehicle in state ``x0`` (13,) at time ``t0``, legs unloaded, engine lit."""
-        x0 = np.array(x0, dtype=float)
-        if x0.shape != (NX,):
-            raise ValueError(f"x0 must have shape ({NX},), got {x0.shape}")
+        x0 = as_state(x0)
         if not x0[0] > 4.0 * self.settings.foot_mass:
             raise ValueError(f"mass {x0[0]} kg is not above the mass of the feet")
         m, d = self.model, self.data
