@@ -19,10 +19,16 @@ Constraint handling (at the nodes, in scaled variables):
 
 State path constraints are imposed on the interior nodes: the end nodes are fixed by the
 boundary conditions (the mass bound and input constraints are imposed at every node).
+
+Planner margins (room for feedback, ``[planner]`` ``speed_margin``, ``throttle_rate_margin``,
+``gimbal_rate_margin``): the subproblem imposes (3.13) speed and (3.17) rates at (1 − margin) ×
+limit (:func:`planning_constraints`); :func:`constraint_violations` judges a plan against the true
+limits of :attr:`LandingProblem.constraints`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -36,6 +42,46 @@ from guidance.scvx import Scaling, Trajectory, Variables
 _M, _RX, _RY, _RZ, _VX, _VZ, _PHI, _THETA, _W0 = 0, 1, 2, 3, 4, 6, 7, 8, 10
 _FX, _FY, _FZ, _TAU0 = 0, 1, 2, 3
 
+#: Largest accepted planner margin (a fraction of the limit).
+MARGIN_MAX = 0.9
+
+
+def planning_constraints(
+    constraints: Constraints,
+    speed_margin: float = 0.0,
+    throttle_rate_margin: float = 0.0,
+    gimbal_rate_margin: float = 0.0,
+) -> Constraints:
+    """The limits the planner imposes: (1 − margin) × the speed (3.13) and rate (3.17) limits.
+
+    The margins are the room reserved for feedback (funnel, MPC): a reference planned to 90 % of
+    ``speed_max`` leaves a feedback controller 10 % before the true limit. Disabled constraints
+    (``None``) stay disabled; every other limit is returned unchanged. Zero margins return
+    ``constraints`` itself.
+
+    Parameters
+    ----------
+    constraints : Constraints
+        The true limits (Table 4.2).
+    speed_margin, throttle_rate_margin, gimbal_rate_margin : float
+        Fractions in [0, :data:`MARGIN_MAX`] of ``speed_max``, ``throttle_rate_max`` and
+        ``gimbal_rate_max_deg``.
+
+    Raises
+    ------
+    ValueError
+        A margin outside [0, MARGIN_MAX].
+    """
+    margins = {"speed_max": speed_margin, "throttle_rate_max": throttle_rate_margin,
+               "gimbal_rate_max_deg": gimbal_rate_margin}
+    for name, margin in margins.items():
+        if not 0.0 <= margin <= MARGIN_MAX:
+            raise ValueError(f"planner margin of {name} must be in [0, {MARGIN_MAX}] (got {margin})")
+    tightened = {name: (1.0 - margin) * getattr(constraints, name)
+                 for name, margin in margins.items()
+                 if margin > 0.0 and getattr(constraints, name) is not None}
+    return dataclasses.replace(constraints, **tightened) if tightened else constraints
+
 
 @dataclass(frozen=True)
 class LandingProblem:
@@ -48,6 +94,7 @@ class LandingProblem:
     params : ModelParams
     vehicle : Vehicle
     constraints : Constraints
+        The true limits: what :func:`constraint_violations` judges a plan by.
     x0 : ndarray (13,)
         Initial state.
     xf : ndarray (13,)
@@ -59,6 +106,9 @@ class LandingProblem:
         Final time of the straight-line guess, s.
     cost_weight : float
         Weight of the cost -m̂_N (scaled final mass); 1 by default.
+    planned : Constraints or None
+        The limits the subproblem imposes (:func:`planning_constraints`: the true limits less
+        the planner margins); ``None`` means ``constraints``.
     """
 
     params: ModelParams
@@ -70,6 +120,12 @@ class LandingProblem:
     scaling: Scaling
     tf_guess: float
     cost_weight: float = 1.0
+    planned: Constraints | None = None
+
+    @property
+    def planned_constraints(self) -> Constraints:
+        """The limits :meth:`convexify` imposes (``constraints`` less the planner margins)."""
+        return self.constraints if self.planned is None else self.planned
 
     # ------------------------------------------------------------------ model
     def dynamics(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -108,8 +164,11 @@ class LandingProblem:
 
     # ------------------------------------------------------------------ convexification
     def convexify(self, program: ConicProgram, var: Variables, ref: Trajectory) -> None:
-        """Boundary conditions, constraints (3.10)-(3.18) about ``ref`` and the cost."""
-        sc, c, n = self.scaling, self.constraints, self.nodes
+        """Boundary conditions, constraints (3.10)-(3.18) about ``ref`` and the cost.
+
+        The limits are :attr:`planned_constraints` (speed and rates less the planner margins).
+        """
+        sc, c, n = self.scaling, self.planned_constraints, self.nodes
         Px, px, Pu = sc.Px, sc.px, sc.Pu
         inner = np.arange(1, n - 1)
         every = np.arange(n)
@@ -288,6 +347,10 @@ def landing_problem(
     x0: np.ndarray,
     xf: np.ndarray,
     nodes: int,
+    *,
+    speed_margin: float = 0.0,
+    throttle_rate_margin: float = 0.0,
+    gimbal_rate_margin: float = 0.0,
 ) -> LandingProblem:
     """Build the landing problem and its scaling (3.33).
 
@@ -304,6 +367,11 @@ def landing_problem(
     xf : (13,) terminal state (mass ignored)
     nodes : int
         N.
+    speed_margin, throttle_rate_margin, gimbal_rate_margin : float
+        Room reserved for feedback (funnel, MPC): the subproblem imposes (1 − margin) × the
+        speed limit (3.13) and the throttle and gimbal rate limits (3.17)
+        (:func:`planning_constraints`); the problem's ``constraints`` stay the true limits.
+        The scaling uses the true limits, so zero margins give exactly the unmargined problem.
     """
     x0 = np.asarray(x0, dtype=float)
     xf = np.asarray(xf, dtype=float)
@@ -332,6 +400,8 @@ def landing_problem(
         nodes=int(nodes),
         scaling=scaling,
         tf_guess=tf,
+        planned=planning_constraints(constraints, speed_margin, throttle_rate_margin,
+                                     gimbal_rate_margin),
     )
 
 

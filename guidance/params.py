@@ -150,6 +150,14 @@ class PlannerSettings:
         w_ν of eq. (3.31), initial value.
     trust_region_weight : float
         W_tr = w_tr I of eq. (3.32), initial value.
+    speed_margin, throttle_rate_margin, gimbal_rate_margin : float
+        Room reserved for feedback (funnel, MPC), as fractions in [0, 0.9] of the Table 4.2
+        limits: the SCvx subproblem imposes (1 − margin) × ``speed_max`` (3.13),
+        × ``throttle_rate_max`` and × ``gimbal_rate_max_deg`` (3.17), so the reference leaves a
+        feedback controller that much authority before the true limit. Only the plan is made to
+        the tightened limits; every check of a plan or a flight (``constraint_violations``, the
+        run metrics, the plants' actuators) keeps the scenario's ``[constraints]``. Zero (the
+        default) plans to the limits themselves, as the thesis does.
     """
 
     nodes: int = 30
@@ -157,3 +165,6 @@ class PlannerSettings:
     tolerance: float = 1e-3
     virtual_control_weight: float = 1.0e3
     trust_region_weight: float = 10.0
+    speed_margin: float = 0.0
+    throttle_rate_margin: float = 0.0
+    gimbal_rate_margin: float = 0.0

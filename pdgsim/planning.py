@@ -14,14 +14,19 @@ from pdgsim.scenario import Scenario, to_toml
 
 
 def scenario_problem(scenario: Scenario) -> LandingProblem:
-    """The SCvx landing problem of a scenario (boundary conditions (4.1), N = planner.nodes)."""
+    """The SCvx landing problem of a scenario (boundary conditions (4.1), N = planner.nodes,
+    speed and rate limits less the ``[planner]`` margins reserved for feedback)."""
+    p = scenario.planner
     return landing_problem(
         scenario.vehicle,
         scenario.environment,
         scenario.constraints,
         scenario.initial_state(),
         scenario.terminal_state(),
-        scenario.planner.nodes,
+        p.nodes,
+        speed_margin=p.speed_margin,
+        throttle_rate_margin=p.throttle_rate_margin,
+        gimbal_rate_margin=p.gimbal_rate_margin,
     )
 
 

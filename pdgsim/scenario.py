@@ -26,7 +26,9 @@ import numpy as np
 
 from guidance.funnel.settings import RANGES as FUNNEL_RANGES
 from guidance.funnel.settings import FunnelSettings
+from guidance.landing import MARGIN_MAX
 from guidance.params import Constraints, Environment, PlannerSettings, Vehicle
+from pdgsim.control_settings import ControlSettings
 from pdgsim.errors import BadInput
 from pdgsim.plant_settings import PLANT_RANGES, PlantSettings
 from pdgsim.wind import WIND_RANGES, WindSettings
@@ -110,6 +112,7 @@ SECTIONS: dict[str, type] = {
     "wind": WindSettings,
     "plant": PlantSettings,
     "funnel": FunnelSettings,
+    "control": ControlSettings,
 }
 
 #: key → (lower, upper, strict-lower): range checks applied after type checks.
@@ -120,6 +123,9 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "planner.tolerance": (0.0, None, True),
     "planner.virtual_control_weight": (0.0, None, True),
     "planner.trust_region_weight": (0.0, None, True),
+    "planner.speed_margin": (0.0, MARGIN_MAX, False),
+    "planner.throttle_rate_margin": (0.0, MARGIN_MAX, False),
+    "planner.gimbal_rate_margin": (0.0, MARGIN_MAX, False),
     "vehicle.wet_mass": (0.0, None, True),
     "vehicle.dry_mass": (0.0, None, True),
     "vehicle.isp": (0.0, None, True),

@@ -10,7 +10,8 @@ commands is what a physical actuator delivers and its limiter never fights the c
 
 1. **saturation** (:func:`guidance.control.funnel_feedback.saturate`): thrust magnitude
    [F_min, F_max] (3.14), gimbal cone δ ≤ δ_max (3.16), RCS torque per axis (3.18);
-2. **rate limits** (``rate_limits=True``; off by default, see the class): throttle and gimbal
+2. **rate limits** (``[control] rate_limits = true`` in the scenario, or ``rate_limits=True``;
+   off by default, see the class): throttle and gimbal
    rate, eq. (3.17), from the controller's own previous command over the coming hold, by the same
    :class:`pdgsim.plants.actuators.Actuators` model the MuJoCo plant applies (in the form the
    scenario's ``[plant] rate_limits`` names, no lag). The previous command is the actuator state:
@@ -27,9 +28,11 @@ Rate limits and the funnel: the synthesis (thesis §3.5) does not model (3.17), 
 reference of the thesis case rides the throttle-rate limit (|Ḟ_z| = Ḟ_max on 28 of 29 intervals
 at N = 30), so the feedback has no rate authority left in one direction and the rate-limited
 plant diverges from inside the entry (limiting here or in the plant is the same operation). A
-plan made with a rate margin (e.g. ``pdgsim plan ... --set constraints.throttle_rate_max=6.0e4
---set constraints.gimbal_rate_max_deg=7.5``; measured at N = 30, 10 % suffices) and flown with
-the full limits lands from inside the entry (``tests/test_funnel_truth_plant.py``).
+plan made with planner margins, which leave the feedback room below the true limits (e.g.
+``pdgsim plan ... --set planner.throttle_rate_margin=0.25 --set planner.gimbal_rate_margin=0.25``,
+or ``scenarios/thesis_funnel.toml``; measured at N = 30, 10 % suffices), flown with the full
+limits and ``--set control.rate_limits=true``, lands from inside the entry
+(``tests/test_funnel_truth_plant.py``).
 """
 
 from __future__ import annotations
@@ -59,16 +62,17 @@ class FunnelController:
     plan : Plan with a funnel
     scenario : Scenario (vehicle, environment for the reference; constraints for saturation and
         rate limits; ``sim.sample_rate_hz`` for the hold period)
-    rate_limits : bool
-        Apply the throttle/gimbal rate limits (3.17) to the command. Default False: the thesis
-        law on the analytic model (which has no rate limits) saturates only; pass True for a
+    rate_limits : bool or None
+        Apply the throttle/gimbal rate limits (3.17) to the command. ``None`` (default): the
+        scenario's ``[control] rate_limits`` (false unless set: the thesis law on the analytic
+        model, which has no rate limits, saturates only); an explicit value wins. Use True for a
         plant with rate-limited actuators (the MuJoCo plant), so that the command is what the
         plant delivers.
     """
 
     name = "funnel"
 
-    def __init__(self, plan: Plan, scenario: Scenario, rate_limits: bool = False,
+    def __init__(self, plan: Plan, scenario: Scenario, rate_limits: bool | None = None,
                  **options: object):
         if not plan.has_funnel:
             raise BadInput("--plan: the funnel controller needs a plan with a funnel "
@@ -80,6 +84,8 @@ class FunnelController:
         self._constraints = scenario.constraints
         self._period = 1.0 / scenario.sim.sample_rate_hz
         self._actuators: Actuators | None = None
+        if rate_limits is None:
+            rate_limits = getattr(scenario.extra.get("control"), "rate_limits", False)
         if rate_limits:
             form = getattr(scenario.extra.get("plant"), "rate_limits", "thesis")
             self._actuators = Actuators(
