@@ -3,9 +3,11 @@ inside the funnel entry and lands by the thesis criterion (§4.5); its command r
 
 The SCvx reference rides the throttle-rate limit (|Ḟ_z| = Ḟ_max on almost every interval of the
 thesis plan), so the feedback of (3.66) has no rate authority left and the rate-limited plant
-diverges from inside the entry. The plan here is made with a rate margin (75 % of Ḟ_max and
-δ̇_max) and flown on the plant with the full limits. One small synthesis per module: N = 5,
-20 samples per node, one γ-iteration.
+diverges from inside the entry. The plan here is made with planner margins (it plans to 90 % of
+v_max and 75 % of Ḟ_max and δ̇_max, ``planner.*_margin``; the scenario keeps the Table 4.2
+limits) and flown on the plant with the full limits, the controller limiting its command
+by ``control.rate_limits``. One small synthesis per module: N = 5, 20 samples per node, one
+γ-iteration.
 """
 
 from __future__ import annotations
@@ -23,11 +25,15 @@ from pdgsim.planning import plan_scenario
 from pdgsim.plants import make_plant
 from pdgsim.runner import simulate
 from pdgsim.scenario import load_scenario
+from pdgsim.scenario import loads_scenario as load_scenario_text
 
 SCENARIO = "scenarios/thesis.toml"
-FLY = ["planner.nodes=5"]
-#: Plan with a rate margin for the feedback: 75 % of the Table 4.2 throttle and gimbal rates.
-PLAN = FLY + ["constraints.throttle_rate_max=6.0e4", "constraints.gimbal_rate_max_deg=7.5",
+#: Fly with the controller applying the (3.17) rate limits to its command, as the plant will.
+FLY = ["planner.nodes=5", "control.rate_limits=true"]
+#: Plan with room for the feedback (as scenarios/thesis_funnel.toml): to 90 % of the speed limit
+#: and 75 % of the Table 4.2 throttle and gimbal rates.
+PLAN = FLY + ["planner.speed_margin=0.1", "planner.throttle_rate_margin=0.25",
+              "planner.gimbal_rate_margin=0.25",
               "funnel.samples_per_node=20", "funnel.max_iterations=1"]
 
 
@@ -36,6 +42,7 @@ def margin_case():
     plan_sc = load_scenario(SCENARIO, PLAN)
     plan = plan_scenario(plan_sc)
     assert plan.converged
+    assert load_scenario_text(plan.scenario).constraints == plan_sc.constraints  # true limits
     res = synthesize_for_plan(plan, plan_sc, verbose=False)
     assert res.certificate.passed
     funnel = with_funnel(plan, res)
@@ -87,7 +94,7 @@ def test_mujoco_lands_from_inside_the_entry(margin_case):
     for _ in range(2):
         s = rng.standard_normal(13)
         x0 = plan.x[0] + 0.5 * L @ (s / np.linalg.norm(s))
-        ctrl = _Recorder(make_controller("funnel", plan, scenario, rate_limits=True))
+        ctrl = _Recorder(make_controller("funnel", plan, scenario))
         plant = _Tap(make_plant("mujoco", scenario))
         res = simulate(scenario, plan, ctrl, plant, None, x0=x0)
         assert res.reason in ("settled", "plan_end"), res.reason
@@ -110,7 +117,7 @@ def test_command_respects_rate_limits_and_restarts(margin_case):
     at the limit (event once), and a call at an earlier time starts afresh."""
     scenario, plan = margin_case
     c = scenario.constraints
-    ctrl = make_controller("funnel", plan, scenario, rate_limits=True)
+    ctrl = make_controller("funnel", plan, scenario)
     h = 1.0 / scenario.sim.sample_rate_hz
     first = ctrl.update(0.0, plan.x[0])
     assert first.status == "ok" and first.events == ()
