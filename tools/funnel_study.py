@@ -1,0 +1,129 @@
+"""Funnel invariance study of a plan file: the Monte Carlo of thesis §4.2 (Figs. 4.8-4.20, 4.33).
+
+    python tools/funnel_study.py PLAN.npz [--samples 100] [--scale 0.95] [--disturbed]
+                                 [--plant analytic|mujoco] [--seed S] [--plots DIR] [--json OUT]
+
+Draws ``--samples`` starts on ``--scale``× the funnel-entry boundary (seeded from the plan's
+scenario seed, stream ``[seed, 77]``), flies the ``funnel`` controller from each on the plant
+(with the eq. (4.5) disturbances at the scenario's bounds with ``--disturbed``; run i draws them
+from ``default_rng([seed, i])``), and prints the summary: runs, how many keep V ≤ 1, max V,
+landed (§4.5), constraint violations by name (any excess above round-off counts), max speed and
+tilt, miss distance min / median / max, wall time. The scenario is the one stored in the plan.
+``--plots DIR`` writes the V(t) and state-grid figures (:mod:`pdgsim.funnel_figures`),
+``--json OUT`` the summary and per-run values. Exit 0 when done (whatever the numbers say),
+2 on bad input (one line).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from pdgsim.errors import BadInput
+from pdgsim.funnel_figures import write_funnel_figures
+from pdgsim.funnelcheck import FunnelMonteCarlo, boundary_states, fly_funnel
+from pdgsim.planfile import load_plan
+from pdgsim.plants import PLANTS
+from pdgsim.scenario import loads_scenario
+
+#: Stream of the start sampler: ``default_rng([seed, START_STREAM])`` (runs use [seed, i]).
+START_STREAM = 77
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="funnel_study", description=__doc__.splitlines()[0])
+    ap.add_argument("plan", metavar="PLAN.npz", help="plan file with a funnel")
+    ap.add_argument("--samples", type=int, default=100, help="number of runs (default 100)")
+    ap.add_argument("--scale", type=float, default=0.95,
+                    help="starts on SCALE x the entry boundary (default 0.95)")
+    ap.add_argument("--disturbed", action="store_true", help="thesis eq. (4.5) disturbances")
+    ap.add_argument("--plant", default="analytic", help=f"one of: {', '.join(PLANTS)}")
+    ap.add_argument("--seed", type=int, help="master seed (default: the plan scenario's)")
+    ap.add_argument("--plots", metavar="DIR", help="write the figures into DIR")
+    ap.add_argument("--json", metavar="OUT", help="write summary and per-run values to OUT")
+    ap.add_argument("--quiet", action="store_true", help="no per-run progress")
+    return ap
+
+
+def _study_json(mc: FunnelMonteCarlo, plan_path: str, figures: list[Path]) -> dict:
+    return {
+        "plan": plan_path, "plant": mc.plant, "disturbed": mc.disturbed, "seed": mc.seed,
+        "scale": mc.scale, "variant": mc.variant, "summary": mc.summary().as_dict(),
+        "figures": [str(p) for p in figures],
+        "runs": [{"index": r.index, "x0": r.x0.tolist(), "max_V": r.max_V,
+                  "invariant": r.invariant, "landed": r.landing.success, "miss_m": r.miss_m,
+                  "max_speed": r.max_speed, "max_tilt_deg": r.max_tilt_deg,
+                  "violated": list(r.violated), "violations": r.violations,
+                  "reason": r.reason, "wall_time_s": r.wall_time_s} for r in mc.runs],
+    }
+
+
+def study(args: argparse.Namespace) -> int:
+    """Run the study of parsed ``args``; raises BadInput on bad input."""
+    if args.samples < 1:
+        raise BadInput(f"--samples: must be >= 1 (got {args.samples})")
+    if not args.scale > 0.0:
+        raise BadInput(f"--scale: must be > 0 (got {args.scale})")
+    if args.plant not in PLANTS:
+        raise BadInput(f"--plant: unknown plant {args.plant!r} (expected one of: "
+                       f"{', '.join(PLANTS)})")
+    if args.seed is not None and args.seed < 0:
+        raise BadInput(f"--seed: must be a non-negative integer (got {args.seed})")
+    for opt in ("json",):
+        value = getattr(args, opt)
+        if value is not None and not Path(value).parent.is_dir():
+            raise BadInput(f"--{opt}: {value}: directory {Path(value).parent} does not exist")
+    plan = load_plan(args.plan)
+    if not plan.has_funnel:
+        raise BadInput(f"{args.plan}: Q: the plan has no funnel "
+                       "(make one with `pdgsim plan SCENARIO --funnel --out plan.npz`)")
+    scenario = loads_scenario(plan.scenario, source=f"{args.plan} (scenario)")
+    seed = scenario.seed if args.seed is None else args.seed
+    x0s = boundary_states(plan, args.samples, np.random.default_rng([seed, START_STREAM]),
+                          scale=args.scale)
+
+    def progress(i: int, run) -> None:
+        if not args.quiet and ((i + 1) % 10 == 0 or i + 1 == args.samples):
+            print(f"  run {i + 1}/{args.samples}: max V {run.max_V:.3g}, "
+                  f"{'landed' if run.landing.success else 'NOT landed'}, "
+                  f"miss {run.miss_m:.2f} m", file=sys.stderr, flush=True)
+
+    mc = fly_funnel(scenario, plan, x0s, plant=args.plant, disturbed=args.disturbed, seed=seed,
+                    scale=args.scale, progress=progress)
+    print(f"funnel study of {args.plan} (N = {len(plan.t)}, t_f = {plan.t[-1]:.2f} s, "
+          f"seed {seed})")
+    print(mc.summary().format())
+    figures: list[Path] = []
+    if args.plots:
+        try:
+            figures = write_funnel_figures(mc, args.plots)
+        except OSError as exc:
+            raise BadInput(f"--plots: {args.plots}: cannot write ({exc.strerror or exc})") from None
+        for p in figures:
+            print(f"figure: {p}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(_study_json(mc, args.plan, figures), indent=1))
+        print(f"json: {args.json}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return study(args)
+    except BadInput as exc:
+        print(f"funnel_study: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
