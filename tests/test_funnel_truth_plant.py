@@ -24,8 +24,7 @@ from pdgsim.metrics import landing_check
 from pdgsim.planning import plan_scenario
 from pdgsim.plants import make_plant
 from pdgsim.runner import simulate
-from pdgsim.scenario import load_scenario
-from pdgsim.scenario import loads_scenario as load_scenario_text
+from pdgsim.scenario import load_scenario, loads_scenario
 
 SCENARIO = "scenarios/thesis.toml"
 #: Fly with the controller applying the (3.17) rate limits to its command, as the plant will.
@@ -42,7 +41,7 @@ def margin_case():
     plan_sc = load_scenario(SCENARIO, PLAN)
     plan = plan_scenario(plan_sc)
     assert plan.converged
-    assert load_scenario_text(plan.scenario).constraints == plan_sc.constraints  # true limits
+    assert loads_scenario(plan.scenario).constraints == plan_sc.constraints  # true limits
     res = synthesize_for_plan(plan, plan_sc, verbose=False)
     assert res.certificate.passed
     funnel = with_funnel(plan, res)

@@ -120,7 +120,7 @@ def test_cli_rejects_a_bad_margin_with_exit_2(tmp_path: Path) -> None:
     out = tmp_path / "p.npz"
     proc = subprocess.run([sys.executable, "-m", "pdgsim", "plan", str(SCENARIOS / "thesis.toml"),
                            "--set", "planner.speed_margin=1.5", "--out", str(out)],
-                          capture_output=True, text=True)
+                          check=False, capture_output=True, text=True)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "planner.speed_margin" in lines[0] and "<= 0.9" in lines[0]
