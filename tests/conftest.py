@@ -1,4 +1,5 @@
-"""Shared fixtures: paths and a random-state generator for physics checks."""
+"""Shared fixtures: paths, a random-state generator for physics checks, and one small funnel
+synthesis per test session."""
 
 from __future__ import annotations
 
@@ -30,3 +31,23 @@ def random_states(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndar
         rng.uniform(-1e4, 1e4, (n, 3)),
     ])
     return x, u
+
+
+@pytest.fixture(scope="session")
+def small_case():
+    """(scenario, plan with funnel, FunnelResult) of the thesis case planned with room for the
+    feedback (``scenarios/thesis_funnel.toml``: planner margins, Table 4.2 limits) at
+    ``planner.nodes = 5``.
+
+    One synthesis per test session, shared by every test file that asks for it: Algorithm 1 at
+    N = 5 takes about half a minute on 2 cores (the N = 30 case is ``tools/bench_funnel.py``).
+    """
+    from pdgsim.funnelplan import synthesize_for_plan, with_funnel
+    from pdgsim.planning import plan_scenario
+    from pdgsim.scenario import load_scenario
+
+    scenario = load_scenario(SCENARIOS / "thesis_funnel.toml", ["planner.nodes=5"])
+    plan = plan_scenario(scenario)
+    assert plan.converged
+    result = synthesize_for_plan(plan, scenario, verbose=False)
+    return scenario, with_funnel(plan, result), result

@@ -1,43 +1,28 @@
-"""Funnel synthesis end to end on a short thesis case, and invariance checked by simulation.
+"""Funnel synthesis end to end on a short thesis case.
 
-One synthesis per test session (session fixture): the thesis scenario with ``planner.nodes = 5``
-keeps Algorithm 1 to about half a minute on 2 cores; the full N = 30
+One synthesis per test session (the ``small_case`` fixture of ``tests/conftest.py``, shared with
+``tests/test_funnelcheck.py``, where invariance is checked by simulation): the thesis scenario
+with ``planner.nodes = 5`` keeps Algorithm 1 to about half a minute on 2 cores; the full N = 30
 case is measured by ``tools/bench_funnel.py``.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import pytest
 
 from pdgsim.controllers import make_controller
 from pdgsim.errors import JobFailed
-from pdgsim.funnelplan import add_funnel, synthesize_for_plan, with_funnel
-from pdgsim.metrics import landing_check
+from pdgsim.funnelplan import add_funnel
 from pdgsim.planfile import load_plan, save_plan
 from pdgsim.planning import plan_scenario
-from pdgsim.plants import make_plant
-from pdgsim.runner import simulate
 from pdgsim.scenario import load_scenario
 
 SCENARIO = "scenarios/thesis.toml"
-SMALL = ["planner.nodes=5"]
-
-
-@pytest.fixture(scope="session")
-def small_case():
-    scenario = load_scenario(SCENARIO, SMALL)
-    plan = plan_scenario(scenario)
-    assert plan.converged
-    result = synthesize_for_plan(plan, scenario, verbose=False)
-    funnel = with_funnel(plan, result)
-    return scenario, funnel, result
 
 
 def test_certificate_and_plan_fields(small_case, tmp_path):
-    scenario, plan, res = small_case
+    _, plan, res = small_case
     assert res.certificate.passed, (res.certificate.worst_margin, res.certificate.worst_constraint)
     assert res.certificate.worst_margin >= -1e-7
     N = len(plan.t)
@@ -57,62 +42,6 @@ def test_certificate_and_plan_fields(small_case, tmp_path):
     back = load_plan(path)
     np.testing.assert_array_equal(back.Q, plan.Q)
     assert back.alpha == pytest.approx(0.05) and back.funnel_time_s > 0
-
-
-class _Recorder:
-    """Wraps a controller and keeps (t, V, u) of every update."""
-
-    def __init__(self, inner):
-        self.inner, self.name, self.log = inner, inner.name, []
-
-    def update(self, t, x):
-        upd = self.inner.update(t, x)
-        self.log.append((t, upd.V, np.asarray(upd.u), np.asarray(x)))
-        return upd
-
-
-def _boundary_states(plan, count, rng, scale=0.95):
-    L = np.linalg.cholesky(plan.Q[0])
-    s = rng.standard_normal((count, 13))
-    s /= np.linalg.norm(s, axis=1, keepdims=True)
-    return plan.x[0] + scale * s @ L.T
-
-
-def _landed(scenario, x):
-    """The thesis §4.5 criterion, as the report evaluates it."""
-    return landing_check(x, np.asarray(scenario.target.position),
-                         np.asarray(scenario.target.velocity)).success
-
-
-def test_invariance_by_simulation(small_case):
-    """Initial states on 0.95x the entry boundary, nonlinear model, no disturbances: V ≤ 1 at
-    every sample, Table 4.2 constraints hold, and every run lands (thesis Fig. 4.20, §4.5)."""
-    scenario, plan, _ = small_case
-    c = scenario.constraints
-    rng = np.random.default_rng([scenario.seed, 77])
-    for x0 in _boundary_states(plan, 6, rng):
-        ctrl = _Recorder(make_controller("funnel", plan, scenario))
-        plant = make_plant("analytic", scenario)
-        res = simulate(scenario, plan, ctrl, plant, None, x0=x0)
-        assert res.reason == "plan_end"
-        V = np.array([v for _, v, _, _ in ctrl.log])
-        assert V[0] == pytest.approx(0.95**2, rel=1e-6)
-        assert V.max() <= 1.0
-        U = np.array([u for *_, u, _ in ctrl.log])
-        X = np.array([x for *_, x in ctrl.log])
-        thrust = np.linalg.norm(U[:, :3], axis=1)
-        assert thrust.min() >= c.thrust_min - 1e-6 and thrust.max() <= c.thrust_max + 1e-6
-        assert np.all(np.abs(U[:, 3:]) <= c.torque_max + 1e-9)
-        gimbal = np.degrees(np.arctan2(np.linalg.norm(U[:, :2], axis=1), U[:, 2]))
-        assert gimbal.max() <= c.gimbal_max_deg + 1e-9
-        # the SCvx reference rides ||v̄|| = v_max; the funnel (thesis box (4.2)) allows
-        # component deviations there, so the speed norm may exceed v_max by the funnel width
-        speed_ref = np.linalg.norm(plan.x[:, 4:7], axis=1).max()
-        assert np.linalg.norm(X[:, 4:7], axis=1).max() <= max(c.speed_max, speed_ref) + 1.0
-        tilt = np.degrees(np.arccos(np.cos(X[:, 7]) * np.cos(X[:, 8])))
-        assert tilt.max() <= c.tilt_max_deg
-        assert np.abs(X[:, 10:13]).max() <= math.radians(c.omega_max_deg)
-        assert _landed(scenario, res.x_final), res.x_final
 
 
 def test_controller_law_and_saturation(small_case):

@@ -1,0 +1,160 @@
+"""Funnel invariance checked by simulation (:mod:`pdgsim.funnelcheck`), its figures and the
+``tools/funnel_study.py`` tool, on the small thesis funnel (``small_case`` of conftest, N = 5).
+
+The 100-run N = 30 study of the issue is the tool's job (``tools/funnel_study.py PLAN.npz``);
+here a few runs of the same library.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import json
+
+import numpy as np
+import pytest
+
+from pdgsim.errors import BadInput
+from pdgsim.funnel_figures import write_funnel_figures
+from pdgsim.funnelcheck import boundary_states, fly_funnel, funnel_band
+from pdgsim.metrics import run_metrics
+from pdgsim.planfile import save_plan
+from pdgsim.replay import read_run
+from pdgsim.runner import run_scenario
+
+from .conftest import ROOT
+
+#: Rate constraints (3.17) are not asserted: the funnel synthesis does not model them and the
+#: law on the analytic model (which has no rate-limited actuators, as in the thesis) exceeds
+#: them; the library reports them (see the N = 30 study).
+RATE_CONSTRAINTS = {"throttle_rate", "gimbal_rate", "gimbal_angle_rate"}
+
+
+def _tool():
+    spec = importlib.util.spec_from_file_location("funnel_study", ROOT / "tools" / "funnel_study.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def nominal(small_case):
+    scenario, plan, _ = small_case
+    x0s = boundary_states(plan, 6, np.random.default_rng([scenario.seed, 77]))
+    return fly_funnel(scenario, plan, x0s, scale=0.95)
+
+
+def test_boundary_states_have_V_scale_squared(small_case):
+    _, plan, _ = small_case
+    rng = np.random.default_rng(5)
+    for scale in (0.5, 0.95, 1.0):
+        x = boundary_states(plan, 50, rng, scale=scale)
+        eta = x - plan.x[0]
+        V = np.einsum("ni,ni->n", eta, np.linalg.solve(plan.Q[0], eta.T).T)
+        np.testing.assert_allclose(V, scale**2, rtol=1e-9)
+    # spread over the sphere: in the whitened frame the mean direction is near 0
+    s = np.linalg.solve(np.linalg.cholesky(plan.Q[0]), (x - plan.x[0]).T).T
+    assert np.linalg.norm(s.mean(axis=0)) < 0.5
+    with pytest.raises(BadInput, match="samples"):
+        boundary_states(plan, 0, rng)
+    with pytest.raises(BadInput, match="no funnel"):
+        boundary_states(dataclasses.replace(plan, Q=None, Y=None, K=None), 3, rng)
+
+
+def test_invariance_by_simulation(small_case, nominal):
+    """Initial states on 0.95x the entry boundary, nonlinear model, no disturbances: V ≤ 1 at
+    every sample, Table 4.2 constraints hold, and every run lands (thesis Fig. 4.20, §4.5)."""
+    scenario, plan, _ = small_case
+    c = scenario.constraints
+    # the SCvx reference rides ||v̄|| = v_max; the funnel (thesis box (4.2)) allows component
+    # deviations there, so the speed norm may exceed v_max by the funnel width (being fixed:
+    # planner margins + speed cap in the funnel); the library reports it as a violation
+    speed_ref = np.linalg.norm(plan.x[:, 4:7], axis=1).max()
+    assert len(nominal.runs) == 6
+    for run in nominal.runs:
+        assert run.reason == "plan_end"
+        assert run.t[-1] == pytest.approx(plan.t[-1])
+        assert run.V[0] == pytest.approx(0.95**2, rel=1e-6)
+        assert run.invariant and run.max_V <= 1.0, run.max_V
+        assert set(run.violated) <= {"speed"} | RATE_CONSTRAINTS, run.violations
+        assert ("speed" in run.violated) == (run.max_speed > c.speed_max + 1e-6)
+        assert run.max_speed <= max(c.speed_max, speed_ref) + 1.0
+        assert run.max_tilt_deg <= c.tilt_max_deg
+        assert run.landing.success, run.landing
+    s = nominal.summary()
+    assert s.runs == s.invariant == s.landed == 6 and s.max_V <= 1.0
+    assert s.violations["thrust"] == 0 and s.violations["torque"] == 0
+    assert s.miss_m[0] <= s.miss_m[1] <= s.miss_m[2] <= 4.0
+    text = s.format()
+    assert "V <= 1 throughout" in text and "6 / 6" in text and "violated: speed" in text
+
+
+def test_funnel_band_at_nodes(small_case):
+    scenario, plan, _ = small_case
+    x_ref, half = funnel_band(plan, scenario, plan.t)
+    np.testing.assert_allclose(half, np.sqrt(np.diagonal(plan.Q, axis1=1, axis2=2)), rtol=1e-12)
+    np.testing.assert_allclose(x_ref[0], plan.x[0], rtol=0, atol=1e-9)
+    # between nodes Q is linear: the variance at a midpoint is the mean of the node variances
+    tm = 0.5 * (plan.t[:-1] + plan.t[1:])
+    _, half_m = funnel_band(plan, scenario, tm)
+    d = np.diagonal(plan.Q, axis1=1, axis2=2)
+    np.testing.assert_allclose(half_m**2, 0.5 * (d[:-1] + d[1:]), rtol=1e-12)
+
+
+def test_disturbed_run_matches_the_logged_run(small_case, tmp_path):
+    """Run i of the Monte Carlo is run i of ``pdgsim run``: same eq. (4.5) schedule, same
+    trajectory, and the recorder agrees with the MCAP log's metrics."""
+    scenario, plan, _ = small_case
+    x0 = boundary_states(plan, 2, np.random.default_rng([scenario.seed, 77]))
+    mc = fly_funnel(scenario, plan, x0, disturbed=True, scale=0.95)
+    assert mc.disturbed and mc.scenario.disturbance.enabled
+    assert not np.allclose(mc.runs[0].x[-1], mc.runs[1].x[-1])  # different schedules
+    run = mc.runs[1]
+    enabled = dataclasses.replace(
+        scenario, disturbance=dataclasses.replace(scenario.disturbance, enabled=True))
+    out = tmp_path / "run.mcap"
+    run_scenario(enabled, plan, "funnel", "analytic", out, run_index=1, x0=x0[1])
+    m = run_metrics(read_run(out))
+    np.testing.assert_allclose(m["criterion_state"]["x"], run.x[-1], rtol=1e-12, atol=1e-9)
+    assert m["max_V"] == pytest.approx(run.V[:-1].max(), rel=1e-12)
+    assert m["success"] == run.landing.success
+    for name, value in m["max_constraint_violation"].items():
+        assert run.violations[name] == pytest.approx(value, rel=1e-9, abs=1e-9), name
+    nominal_final = fly_funnel(scenario, plan, x0[1:], scale=0.95).runs[0].x[-1]
+    assert np.abs(run.x[-1] - nominal_final).max() > 1e-3  # the disturbance did something
+
+
+def test_figures_written(small_case, nominal, tmp_path):
+    scenario, plan, _ = small_case
+    files = write_funnel_figures(nominal, tmp_path / "figs")
+    x0 = boundary_states(plan, 2, np.random.default_rng(3))
+    files += write_funnel_figures(fly_funnel(scenario, plan, x0, disturbed=True), tmp_path / "figs")
+    names = sorted(p.name for p in files)
+    assert names == ["funnel_V_analytic_disturbed.png", "funnel_V_analytic_nominal.png",
+                     "funnel_states_analytic_disturbed.png", "funnel_states_analytic_nominal.png"]
+    for p in files:
+        assert p.stat().st_size > 10_000 and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_tool_runs_and_rejects_a_plan_without_funnel(small_case, tmp_path, capsys):
+    _, plan, _ = small_case
+    tool = _tool()
+    bare = tmp_path / "bare.npz"
+    save_plan(dataclasses.replace(plan, Q=None, Y=None, K=None, alpha=None, gamma=None,
+                                  funnel_time_s=None), bare)
+    assert tool.main([str(bare), "--samples", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "no funnel" in err and err.count("\n") == 1
+    assert tool.main([str(tmp_path / "missing.npz")]) == 2
+    assert "no such plan file" in capsys.readouterr().err
+    good = tmp_path / "funnel.npz"
+    save_plan(plan, good)
+    assert tool.main([str(good), "--samples", "0"]) == 2
+    capsys.readouterr()
+    out_json = tmp_path / "study.json"
+    assert tool.main([str(good), "--samples", "2", "--quiet", "--json", str(out_json)]) == 0
+    text = capsys.readouterr().out
+    assert "V <= 1 throughout" in text and "miss distance" in text
+    data = json.loads(out_json.read_text())
+    assert data["summary"]["runs"] == 2 and len(data["runs"]) == 2
+    assert data["summary"]["invariant"] == sum(r["invariant"] for r in data["runs"])
