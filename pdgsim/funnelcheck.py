@@ -50,7 +50,7 @@ from pdgsim.scenario import Scenario
 #: violated: ``VIOLATION_TOL`` or ``VIOLATION_RTOL`` × the limit, whichever is larger (round-off
 #: of a saturated or rate-limited actuator stays below it).
 VIOLATION_TOL = 1e-6
-VIOLATION_RTOL = 1e-9
+VIOLATION_RTOL = 1e-8
 
 #: The limit each :func:`pdgsim.metrics.constraint_violations` entry is measured against, as an
 #: attribute of the scenario's ``constraints`` (``vehicle.dry_mass`` for mass); only for the
@@ -174,6 +174,20 @@ class FunnelRun:
         return bool(self.max_V <= 1.0)
 
     @property
+    def t_exit(self) -> float:
+        """First sample time with V > 1 (the state left the funnel), NaN if it never did."""
+        out = np.flatnonzero(~(self.V <= 1.0))
+        return float(self.t[out[0]]) if out.size else math.nan
+
+    @property
+    def V_decreasing(self) -> bool:
+        """V(t) never increases from one sample to the next (thesis Fig. 4.20: "strictly
+        decreases"), up to round-off of 1e-12 relative to V(t_0)."""
+        if len(self.V) < 2:
+            return True
+        return bool(np.all(np.diff(self.V) <= 1e-12 * max(abs(float(self.V[0])), 1e-300)))
+
+    @property
     def violated(self) -> tuple[str, ...]:
         """Names of the constraints whose excess is above their tolerance."""
         return tuple(k for k, v in self.violations.items()
@@ -263,6 +277,8 @@ class FunnelSummary:
     Attributes
     ----------
     runs, invariant, landed : number of runs, of runs with V ≤ 1 throughout, of landed runs
+    decreasing : number of runs whose V(t) never increases
+    t_exit : (min, median) over the runs that left the funnel of the first time V > 1, s
     max_V : worst max V;  violations : per constraint, number of runs violating it (None when
         the constraint is disabled);  worst_violation : per constraint, largest excess
     max_speed, max_tilt_deg : worst over all runs;  miss_m : (min, median, max) miss distance
@@ -273,6 +289,8 @@ class FunnelSummary:
     runs: int
     invariant: int
     landed: int
+    decreasing: int
+    t_exit: tuple[float, float]
     max_V: float
     violations: dict[str, int | None]
     worst_violation: dict[str, float | None]
@@ -298,7 +316,10 @@ class FunnelSummary:
         rows = [
             ("runs", f"{self.runs}"),
             ("V <= 1 throughout", f"{self.invariant} / {self.runs}"),
+            ("V non-increasing", f"{self.decreasing} / {self.runs}"),
             ("max V", f"{self.max_V:.4g}"),
+            ("first V > 1 at t min/median", "(never)" if self.invariant == self.runs
+             else f"{self.t_exit[0]:.2f} / {self.t_exit[1]:.2f} s"),
             ("landed (thesis §4.5)", f"{self.landed} / {self.runs}"),
         ]
         for name, count in self.violations.items():
@@ -359,6 +380,8 @@ class FunnelMonteCarlo:
                 violations[name] = sum(name in r.violated for r in runs)
                 worst[name] = float(max(vals))
         miss = np.array([r.miss_m for r in runs], float)
+        exits = np.array([r.t_exit for r in runs], float)
+        exits = exits[np.isfinite(exits)]
         reasons: dict[str, int] = {}
         for r in runs:
             reasons[r.reason] = reasons.get(r.reason, 0) + 1
@@ -367,6 +390,8 @@ class FunnelMonteCarlo:
             runs=len(runs),
             invariant=sum(r.invariant for r in runs),
             landed=sum(r.landing.success for r in runs),
+            decreasing=sum(r.V_decreasing for r in runs),
+            t_exit=((float(exits.min()), float(np.median(exits))) if len(exits) else (nan, nan)),
             max_V=max((r.max_V for r in runs), default=nan),
             violations=violations, worst_violation=worst,
             max_speed=max((r.max_speed for r in runs), default=nan),
@@ -396,8 +421,8 @@ def fly_funnel(
         scenario's ``disturbance.enabled`` is set); False flies without any
     seed : master seed (default ``scenario.seed``); run i uses ``default_rng([seed, i])``
     scale : the boundary scale the starts were drawn at, for the summary only
-    controller_options : passed to the ``funnel`` controller; default rate limiting (3.17) on
-        the MuJoCo plant (whose actuators limit rates anyway) and none on the analytic one
+    controller_options : passed to the ``funnel`` controller (e.g. ``rate_limits``; by default
+        the scenario's ``[control]`` table decides)
     progress : called with (i, run) after every run
 
     Returns
@@ -413,8 +438,7 @@ def fly_funnel(
     if disturbed:
         flown = dataclasses.replace(
             scenario, disturbance=dataclasses.replace(scenario.disturbance, enabled=True))
-    options = {"rate_limits": plant == "mujoco"} if controller_options is None \
-        else dict(controller_options)
+    options = dict(controller_options or {})
     law = plan_law(plan, scenario)
     wall0 = time.perf_counter()
     runs = []

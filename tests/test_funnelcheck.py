@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import json
+import math
 
 import numpy as np
 import pytest
@@ -76,6 +77,8 @@ def test_invariance_by_simulation(small_case, nominal):
         assert run.t[-1] == pytest.approx(plan.t[-1])
         assert run.V[0] == pytest.approx(0.95**2, rel=1e-6)
         assert run.invariant and run.max_V <= 1.0, run.max_V
+        assert math.isnan(run.t_exit)
+        assert run.V[-1] < 0.5 * run.V[0]  # converging to the reference (thesis Fig. 4.20)
         assert set(run.violated) <= {"speed"} | RATE_CONSTRAINTS, run.violations
         assert ("speed" in run.violated) == (run.max_speed > c.speed_max + 1e-6)
         assert run.max_speed <= max(c.speed_max, speed_ref) + 1.0
@@ -83,6 +86,7 @@ def test_invariance_by_simulation(small_case, nominal):
         assert run.landing.success, run.landing
     s = nominal.summary()
     assert s.runs == s.invariant == s.landed == 6 and s.max_V <= 1.0
+    assert s.decreasing == sum(r.V_decreasing for r in nominal.runs)
     assert s.violations["thrust"] == 0 and s.violations["torque"] == 0
     assert s.miss_m[0] <= s.miss_m[1] <= s.miss_m[2] <= 4.0
     text = s.format()
@@ -109,6 +113,10 @@ def test_disturbed_run_matches_the_logged_run(small_case, tmp_path):
     mc = fly_funnel(scenario, plan, x0, disturbed=True, scale=0.95)
     assert mc.disturbed and mc.scenario.disturbance.enabled
     assert not np.allclose(mc.runs[0].x[-1], mc.runs[1].x[-1])  # different schedules
+    for r in mc.runs:
+        assert r.invariant == math.isnan(r.t_exit)
+        if not r.invariant:
+            assert r.V[r.t == r.t_exit][0] > 1.0 and np.all(r.V[r.t < r.t_exit] <= 1.0)
     run = mc.runs[1]
     enabled = dataclasses.replace(
         scenario, disturbance=dataclasses.replace(scenario.disturbance, enabled=True))
@@ -152,9 +160,12 @@ def test_tool_runs_and_rejects_a_plan_without_funnel(small_case, tmp_path, capsy
     assert tool.main([str(good), "--samples", "0"]) == 2
     capsys.readouterr()
     out_json = tmp_path / "study.json"
-    assert tool.main([str(good), "--samples", "2", "--quiet", "--json", str(out_json)]) == 0
+    assert tool.main([str(good), "--samples", "2", "--quiet", "--json", str(out_json),
+                      "--set", "sim.sample_rate_hz=25.0"]) == 0
     text = capsys.readouterr().out
     assert "V <= 1 throughout" in text and "miss distance" in text
     data = json.loads(out_json.read_text())
     assert data["summary"]["runs"] == 2 and len(data["runs"]) == 2
     assert data["summary"]["invariant"] == sum(r["invariant"] for r in data["runs"])
+    assert tool.main([str(good), "--set", "sim.no_such_key=1"]) == 2
+    assert "no_such_key" in capsys.readouterr().err

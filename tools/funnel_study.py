@@ -1,14 +1,17 @@
 """Funnel invariance study of a plan file: the Monte Carlo of thesis §4.2 (Figs. 4.8-4.20, 4.33).
 
     python tools/funnel_study.py PLAN.npz [--samples 100] [--scale 0.95] [--disturbed]
-                                 [--plant analytic|mujoco] [--seed S] [--plots DIR] [--json OUT]
+                                 [--plant analytic|mujoco] [--seed S] [--set KEY=VALUE ...]
+                                 [--plots DIR] [--json OUT]
 
 Draws ``--samples`` starts on ``--scale``× the funnel-entry boundary (seeded from the plan's
 scenario seed, stream ``[seed, 77]``), flies the ``funnel`` controller from each on the plant
 (with the eq. (4.5) disturbances at the scenario's bounds with ``--disturbed``; run i draws them
 from ``default_rng([seed, i])``), and prints the summary: runs, how many keep V ≤ 1, max V,
 landed (§4.5), constraint violations by name (any excess above round-off counts), max speed and
-tilt, miss distance min / median / max, wall time. The scenario is the one stored in the plan.
+tilt, miss distance min / median / max, wall time. The scenario is the one stored in the plan;
+``--set`` overrides its keys for the flight (e.g. ``control.rate_limits=true``, ``sim.*``; the
+plan and its funnel stay as they are).
 ``--plots DIR`` writes the V(t) and state-grid figures (:mod:`pdgsim.funnel_figures`),
 ``--json OUT`` the summary and per-run values. Exit 0 when done (whatever the numbers say),
 2 on bad input (one line).
@@ -48,6 +51,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--disturbed", action="store_true", help="thesis eq. (4.5) disturbances")
     ap.add_argument("--plant", default="analytic", help=f"one of: {', '.join(PLANTS)}")
     ap.add_argument("--seed", type=int, help="master seed (default: the plan scenario's)")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a key of the plan's scenario for the flight, repeatable")
     ap.add_argument("--plots", metavar="DIR", help="write the figures into DIR")
     ap.add_argument("--json", metavar="OUT", help="write summary and per-run values to OUT")
     ap.add_argument("--quiet", action="store_true", help="no per-run progress")
@@ -60,7 +65,8 @@ def _study_json(mc: FunnelMonteCarlo, plan_path: str, figures: list[Path]) -> di
         "scale": mc.scale, "variant": mc.variant, "summary": mc.summary().as_dict(),
         "figures": [str(p) for p in figures],
         "runs": [{"index": r.index, "x0": r.x0.tolist(), "max_V": r.max_V,
-                  "invariant": r.invariant, "landed": r.landing.success, "miss_m": r.miss_m,
+                  "invariant": r.invariant, "t_exit": r.t_exit,
+                  "V_decreasing": r.V_decreasing, "landed": r.landing.success, "miss_m": r.miss_m,
                   "max_speed": r.max_speed, "max_tilt_deg": r.max_tilt_deg,
                   "violated": list(r.violated), "violations": r.violations,
                   "reason": r.reason, "wall_time_s": r.wall_time_s} for r in mc.runs],
@@ -86,7 +92,7 @@ def study(args: argparse.Namespace) -> int:
     if not plan.has_funnel:
         raise BadInput(f"{args.plan}: Q: the plan has no funnel "
                        "(make one with `pdgsim plan SCENARIO --funnel --out plan.npz`)")
-    scenario = loads_scenario(plan.scenario, source=f"{args.plan} (scenario)")
+    scenario = loads_scenario(plan.scenario, f"{args.plan} (scenario)", args.overrides)
     seed = scenario.seed if args.seed is None else args.seed
     x0s = boundary_states(plan, args.samples, np.random.default_rng([seed, START_STREAM]),
                           scale=args.scale)
