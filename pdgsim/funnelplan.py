@@ -19,7 +19,7 @@ import numpy as np
 
 from guidance.funnel.feasible import InfeasibleReference
 from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed
-from guidance.funnel.settings import SOLVERS, VARIANTS, FunnelSettings
+from guidance.funnel.settings import MULTIPLIERS, SOLVERS, VARIANTS, FunnelSettings
 from guidance.funnel.synthesis import FunnelResult, format_projection, synthesize_funnel
 from pdgsim.disturbance import disturbance_bounds
 from pdgsim.errors import BadInput, JobFailed
@@ -36,6 +36,9 @@ def funnel_settings(scenario: Scenario) -> FunnelSettings:
     if settings.variant not in VARIANTS:
         raise BadInput(f"{scenario.source}: funnel.variant: must be one of "
                        f"{', '.join(VARIANTS)} (got {settings.variant!r})")
+    if settings.multipliers not in MULTIPLIERS:
+        raise BadInput(f"{scenario.source}: funnel.multipliers: must be one of "
+                       f"{', '.join(MULTIPLIERS)} (got {settings.multipliers!r})")
     if settings.inner_solver not in SOLVERS:
         raise BadInput(f"{scenario.source}: funnel.inner_solver: must be one of "
                        f"{', '.join(SOLVERS)} (got {settings.inner_solver!r})")
@@ -101,7 +104,12 @@ def add_funnel(plan: Plan, scenario: Scenario, verbose: bool = True) -> Plan:
 
 
 def with_funnel(plan: Plan, res: FunnelResult) -> Plan:
-    """``plan`` with the funnel fields of DESIGN.md filled from a synthesis result."""
+    """``plan`` with the funnel fields of DESIGN.md filled from a synthesis result.
+
+    The plan file's ``gamma`` (N,) is the largest Lipschitz estimate of each node over the output
+    groups of the multiplier structure (the one γ of the thesis multiplier (3.67)).
+    """
     return dataclasses.replace(
         plan, Q=res.Q, Y=res.Y, K=res.K, alpha=float(res.alpha),
-        gamma=np.asarray(res.gamma, float), funnel_time_s=float(res.time_s))
+        gamma=np.asarray(res.gamma, float).reshape(len(plan.t), -1).max(axis=1),
+        funnel_time_s=float(res.time_s))

@@ -4,15 +4,17 @@ independent certificate check."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from guidance.dynamics import NU, NX, dynamics, jacobians
 from guidance.funnel.certificate import check_certificate, lmi_matrices
 from guidance.funnel.channels import channel_matrices, selector_matrices
-from guidance.funnel.feasible import box_ellipsoid, max_volume_ellipsoid
-from guidance.funnel.lipschitz import gamma_star
+from guidance.funnel.feasible import box_ellipsoid, max_volume_ellipsoid, speed_bounds
 from guidance.funnel.lmi import FunnelSDP, smat, svec
+from guidance.funnel.multipliers import channel_multipliers, group_ratios, single_multiplier
 from guidance.funnel.synthesis import contraction, fill_ratio
 from guidance.params import Environment, Vehicle, model_params
 
@@ -43,7 +45,8 @@ def test_remainder_lies_in_range_of_E_and_closed_form_is_min_norm():
     eta = rng.normal(size=(50, NX)) * np.array([50, 10, 10, 10, 2, 2, 2, .1, .1, .1, .05, .05, .05])
     xi = rng.normal(size=(50, NU)) * np.array([1e4, 1e4, 1e4, 300, 300, 300])
     r = dynamics(x + eta, u + xi, p) - dynamics(x, u, p) - eta @ A.T - xi @ B.T
-    g, v = gamma_star(r, np.hstack([eta, xi]), ch)
+    g, v = group_ratios(r, np.hstack([eta, xi]), single_multiplier(ch))
+    g = g[:, 0]
     assert v.max() <= 1e-9 * np.abs(r).max()
     C, D, E = ch.C, ch.D, ch.E
     for k in range(5):
@@ -70,6 +73,27 @@ def test_box_ellipsoid_is_the_log_det_solution():
     # the ellipsoid touches, but does not cross, the nearer faces
     ext = np.sqrt(np.diag(Q_cf))
     assert np.all(c + ext <= hi + 1e-12) and np.all(c - ext >= lo - 1e-12)
+
+
+def test_speed_bound_keeps_the_funnel_inside_the_speed_ball_and_touches_it():
+    rng = np.random.default_rng(2)
+    v = rng.normal(size=(50, 3))
+    v *= (rng.uniform(0.0, 29.0, 50) / np.linalg.norm(v, axis=1))[:, None]
+    S = speed_bounds(v, 30.0)
+    d = rng.normal(size=(4000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    worst = []
+    for vi, Si in zip(v, S):
+        w, V = np.linalg.eigh(Si)
+        worst.append(np.linalg.norm(vi + d @ (V * np.sqrt(w)).T, axis=1).max())
+    assert max(worst) <= 30.0 + 1e-9
+    assert min(worst) >= 29.9  # not loose: the ellipsoid reaches the ball
+    # across the reference velocity it is wider than the room along it: sqrt(R rho) vs rho
+    c = v[0] / np.linalg.norm(v[0])
+    rho = 30.0 - np.linalg.norm(v[0])
+    assert c @ S[0] @ c == pytest.approx(rho**2)
+    assert np.linalg.eigvalsh(S[0])[-1] == pytest.approx(30.0 * rho)
+    assert speed_bounds(v, None) is None
 
 
 def test_svec_roundtrip_and_clarabel_convention():
@@ -113,22 +137,87 @@ def _small_problem(N=4):
     return t, A, B, R, Qb
 
 
+def test_channel_multipliers_follow_the_channel_table():
+    """One output group per distinct output rows of §4.2.1, fed by its channels' inputs (and the
+    thrust for v̇ = C(Θ)F/m); the LMI keeps the order of the compressed single multiplier."""
+    mult = channel_multipliers()
+    assert mult.outputs == ("mass", "velocity", "euler", "omega")
+    assert mult.inputs == ("thrust", "mass", "velocity", "euler", "omega")
+    feeds = {mult.outputs[o]: {mult.inputs[g] for g in mult.feeding(o)} for o in range(4)}
+    assert feeds == {"mass": {"thrust"}, "velocity": {"thrust", "mass", "velocity", "euler"},
+                     "euler": {"euler", "omega"}, "omega": {"velocity", "euler", "omega"}}
+    assert mult.L_all.shape == (13, NX + NU) == single_multiplier().L_all.shape
+    # the groups carry every channel output row (v = 0) and bound each block by its own inputs
+    p = model_params(Vehicle(), Environment())
+    rng = np.random.default_rng(4)
+    x = np.array([40000, 50, 10, 200, -5, 1, -12, 0.1, -0.05, 0.2, 0.01, -0.02, 0.03])
+    u = np.array([2e4, -1e4, 4e5, 100, -200, 50])
+    A, B = jacobians(x, u, p)
+    eta = rng.normal(size=(20, NX)) * np.array([50, 10, 10, 10, 2, 2, 2, .1, .1, .1, .05, .05, .05])
+    xi = rng.normal(size=(20, NU)) * np.array([1e4, 1e4, 1e4, 300, 300, 300])
+    r = dynamics(x + eta, u + xi, p) - dynamics(x, u, p) - eta @ A.T - xi @ B.T
+    g, v = group_ratios(r, np.hstack([eta, xi]), mult)
+    assert g.shape == (20, 4) and v.max() <= 1e-9 * np.abs(r).max()
+    np.testing.assert_allclose(g[:, 2], np.linalg.norm(r[:, 7:10], axis=1)
+                               / np.linalg.norm(eta[:, 7:13], axis=1))
+
+
+def _thesis_form_lmis(t, sol, gamma, A, B, ch, alpha):
+    """The (3.75)/(3.77) matrices of the thesis, [F - Q̇ + νEEᵀ, γGᵀ; γG, -νI], per node."""
+    out = []
+    for j in range(len(t) - 1):
+        for i in (j, j + 1):
+            qd = (sol.Q[j + 1] - sol.Q[j]) / (t[j + 1] - t[j])
+            BY = B[i] @ sol.Y[i]
+            F = sol.Q[i] @ A[i].T + A[i] @ sol.Q[i] + BY + BY.T + alpha * sol.Q[i]
+            nu, g = sol.nu[j, 0], max(gamma[j], gamma[j + 1])
+            G = ch.L_x @ sol.Q[i] + ch.L_u @ sol.Y[i]
+            M = np.block([[F - qd + nu * ch.E_c @ ch.E_c.T, g * G.T], [g * G, -nu * np.eye(13)]])
+            out.append(M)
+    return out
+
+
+@pytest.mark.parametrize("multipliers", ["single", "channels"])
+def test_structured_sdp_passes_certificate_and_single_is_the_thesis_lmi(multipliers):
+    t, A, B, R, Qb = _small_problem()
+    ch = channel_matrices()
+    mult = single_multiplier(ch) if multipliers == "single" else channel_multipliers()
+    gamma = np.full((len(t), len(mult.E)), 0.05)
+    sdp = FunnelSDP(t, A, B, R, mult, 0.05)
+    sol = sdp.solve(gamma, Qb)
+    assert sol.nu.shape == (len(t) - 1, len(mult.E)) and sol.tau.shape == (len(t) - 1, len(mult.L))
+    cert = check_certificate(lmi_matrices(t, sol, gamma, A, B, R, Qb, mult, 0.05))
+    assert cert.passed, (cert.worst_margin, cert.worst_constraint)
+    assert any(k.startswith("coupling") for k in cert.margins)
+    if multipliers == "single":
+        # τ ≤ ν (ρ = 1) makes the structured LMI imply the thesis form (3.75) at every node
+        for M in _thesis_form_lmis(t, sol, gamma[:, 0], A, B, ch, 0.05):
+            assert np.linalg.eigvalsh(M)[-1] <= 1e-7 * np.abs(M).max()
+    else:
+        # the channel structure contains the single one (ν_o equal): never a smaller entry
+        single = FunnelSDP(t, A, B, R, single_multiplier(ch), 0.05).solve(gamma[:, :1], Qb)
+        assert np.linalg.slogdet(sol.Q[0])[1] >= np.linalg.slogdet(single.Q[0])[1] - 1e-6
+
+
 @pytest.mark.parametrize("objective", ["original", "balanced"])
 def test_sdp_solution_passes_independent_certificate(objective):
     t, A, B, R, Qb = _small_problem()
     ch = channel_matrices()
-    gamma = np.full(len(t), 0.05)
-    sdp = FunnelSDP(t, A, B, R, ch, 0.05, objective=objective)
+    mult = single_multiplier(ch)
+    gamma = np.full((len(t), 1), 0.05)
+    sdp = FunnelSDP(t, A, B, R, mult, 0.05, objective=objective)
     sol = sdp.solve(gamma, Qb)
     assert sol.status in ("Solved", "AlmostSolved")
-    mats = lmi_matrices(t, sol.Q, sol.Y, sol.nu, gamma, A, B, R, Qb, ch, 0.05)
+    mats = lmi_matrices(t, sol, gamma, A, B, R, Qb, mult, 0.05)
     cert = check_certificate(mats)
     assert cert.passed, (cert.worst_margin, cert.worst_constraint)
     # the certificate is not vacuous: a funnel growing too fast breaks an invariance LMI
     Q_bad = sol.Q.copy()
     Q_bad[1:] *= 0.2
-    bad = check_certificate(lmi_matrices(t, Q_bad, sol.Y, sol.nu, gamma, A, B, R, Qb, ch, 0.05))
-    assert not bad.passed and ("node" in bad.worst_constraint or "cross" in bad.worst_constraint)
+    bad = check_certificate(lmi_matrices(t, dataclasses.replace(sol, Q=Q_bad), gamma, A, B, R,
+                                         Qb, mult, 0.05))
+    assert not bad.passed
+    assert min(m for k, m in bad.margins.items() if k.startswith(("node", "cross"))) < -1e-3
     # and a larger γ makes the problem tighter (smaller entry)
     sol2 = sdp.solve(gamma * 4, Qb)
     assert np.linalg.slogdet(sol2.Q[0])[1] < np.linalg.slogdet(sol.Q[0])[1]

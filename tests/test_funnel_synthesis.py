@@ -18,7 +18,7 @@ from pdgsim.planfile import load_plan, save_plan
 from pdgsim.planning import plan_scenario
 from pdgsim.scenario import load_scenario
 
-SCENARIO = "scenarios/thesis.toml"
+SCENARIO = "scenarios/thesis_funnel.toml"
 
 
 def test_certificate_and_plan_fields(small_case, tmp_path):
@@ -67,6 +67,15 @@ def test_robust_variant_infeasible_at_full_bounds_is_a_clean_failure():
                                         'funnel.variant="robust"', "funnel.max_iterations=1"])
     plan = plan_scenario(scenario)
     with pytest.raises(JobFailed, match=r"robust.*(infeasible|not found)"):
+        add_funnel(plan, scenario, verbose=False)
+
+
+def test_reference_on_the_speed_limit_is_a_clean_failure():
+    """The thesis plan rides ||v|| = v_max: no funnel around it keeps the speed limit, and the
+    synthesis says so (plan with a speed margin) before any SDP is solved."""
+    scenario = load_scenario("scenarios/thesis.toml", ["planner.nodes=5"])
+    plan = plan_scenario(scenario)
+    with pytest.raises(JobFailed, match=r"speed limit.*planner.speed_margin"):
         add_funnel(plan, scenario, verbose=False)
 
 

@@ -121,9 +121,8 @@ def feasible_ellipsoids(x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
     The last node uses the terminal set X_f (tighter deviation bounds). Besides the boxes of
     (4.2), the thrust half-widths are capped so that R_max also respects the norm constraints of
     Table 4.2 that a box does not express: F_min ≤ ||F|| ≤ F_max and the gimbal cone (a ball
-    around F̄ inside each set). The speed limit ||v|| ≤ v_max is, as in the thesis, only the
-    component box |v_i| ≤ v_max: the SCvx reference rides ||v̄|| = v_max on a long arc, where no
-    ball around it fits.
+    around F̄ inside each set). The speed limit ||v|| ≤ v_max, which the component box
+    |v_i| ≤ v_max of (4.2) does not express, is :func:`speed_bounds`, a separate bound of the SDP.
 
     Parameters
     ----------
@@ -160,3 +159,43 @@ def feasible_ellipsoids(x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
     r_max[:, fixed, :] = 0.0
     assert q_max.shape[1:] == (NX, NX) and r_max.shape[1:] == (NU, NU)
     return q_max, r_max
+
+
+def speed_bounds(v_ref: np.ndarray, speed_max: float | None) -> np.ndarray | None:
+    """S_i (N, 3, 3) with Q_vv,i ⪯ S_i ⟹ every velocity of the funnel keeps ||v|| ≤ v_max (3.12).
+
+    The ellipsoid v̄ ⊕ ε(Q_vv) lies in the ball ||v|| ≤ R iff dᵀ Q_vv d ≤ (R - v̄ᵀd)² for every
+    unit d. With ĉ = v̄/||v̄||, x = ĉᵀd and the room ρ = R - ||v̄||, the quadratic form
+    S = β (I - ĉĉᵀ) + ρ² ĉĉᵀ gives dᵀSd = β + (ρ² - β) x², and g(x) = (R - ||v̄|| x)² - dᵀSd has
+    g(1) = 0, g'(1) = 2(β - Rρ), g(-1) = 4R||v̄|| ≥ 0; so g ≥ 0 on [-1, 1] exactly when
+    β ≤ R ρ. S uses β = R ρ: ±ρ along the reference velocity, ±√(R ρ) across it (the ball's
+    curvature), instead of a ball of radius ρ.
+
+    Parameters
+    ----------
+    v_ref : (N, 3) reference velocities;  speed_max : R, or None (no speed limit)
+
+    Returns
+    -------
+    (N, 3, 3) or None
+
+    Raises
+    ------
+    InfeasibleReference
+        If the reference rides the limit (no room): plan with ``planner.speed_margin`` > 0.
+    """
+    if speed_max is None:
+        return None
+    v_ref = np.asarray(v_ref, float)
+    speed = np.linalg.norm(v_ref, axis=1)
+    room = speed_max - speed
+    if np.any(room <= 1e-6 * speed_max):
+        i = int(np.argmin(room))
+        raise InfeasibleReference(
+            f"the reference rides the speed limit ||v|| = {speed_max:g} m/s at node {i}: no "
+            "funnel around it keeps ||v|| <= v_max (plan with planner.speed_margin > 0)")
+    c = v_ref / np.maximum(speed, 1e-300)[:, None]
+    cc = c[:, :, None] * c[:, None, :]
+    cc[speed <= 0] = 0.0
+    beta = (speed_max * room)[:, None, None]
+    return beta * (np.eye(3) - cc) + (room**2)[:, None, None] * cc

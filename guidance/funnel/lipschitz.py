@@ -1,4 +1,4 @@
-"""Lipschitz estimates γ_i by spatio-temporal sampling, eqs. (3.70)-(3.73).
+"""Lipschitz estimates γ_i (per output group) by spatio-temporal sampling, eqs. (3.70)-(3.73).
 
 For a sample η in the funnel ε_Q(t) with ξ = K(t) η, the channels must carry the remainder
 E p = r = f(x̄ + η, ū + ξ) - f(x̄, ū) - A(t) η - B(t) ξ (3.40), with A(t), B(t) the linear
@@ -13,7 +13,8 @@ smallest p with E p = r is the minimum-norm solution E⁺ r. For w_vc larger tha
     Γ*(η) = ||E'⁺ r|| / ||L [η; ξ]||,    v = r - E' E'⁺ r,
 
 exact (v = 0) whenever r ∈ range(E), as for the nine channels of §4.2.1 (position rows are
-linear). The outer problem (3.70) is replaced by the sample maximum (3.72) over N_s samples per
+linear). With a block-diagonal multiplier (:mod:`guidance.funnel.multipliers`) the same closed
+form holds per output group o: Γ*_o = ||E_o⁺ r|| / ||q_o||. The outer problem (3.70) is replaced by the sample maximum (3.72) over N_s samples per
 node, drawn at times around the node and on/inside the ellipsoid, everything in scaled units.
 """
 
@@ -24,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from guidance.dynamics import dynamics
-from guidance.funnel.channels import ChannelMatrices
+from guidance.funnel.multipliers import Multipliers, group_ratios
 from guidance.funnel.reference import DenseReference
 from guidance.funnel.scaling import Scaling
 from guidance.params import ModelParams
@@ -32,7 +33,8 @@ from guidance.params import ModelParams
 
 @dataclass(frozen=True)
 class LipschitzEstimate:
-    """γ per node (N,), the largest virtual-control norm |v| (scaled), and the sample count."""
+    """γ per node and output group (N, n_o), the largest virtual-control norm |v| (scaled), and
+    the sample count."""
 
     gamma: np.ndarray
     residual_max: float
@@ -57,27 +59,6 @@ def interpolate_nodes(t_nodes: np.ndarray, values: np.ndarray, t: np.ndarray) ->
     return (1 - lam) * values[k] + lam * values[k + 1]
 
 
-def gamma_star(r_hat: np.ndarray, z_hat: np.ndarray, ch: ChannelMatrices,
-               L: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Closed-form Γ*(η) of the regularised inner problem (3.73).
-
-    Parameters
-    ----------
-    r_hat : (M, 13) scaled remainder;  z_hat : (M, 13 + nu) scaled [η; ξ]
-    ch : channel factors;  L : channel input factor for the active inputs (default ``ch.L``)
-
-    Returns
-    -------
-    gamma : (M,) ||E'⁺ r|| / ||L z||;  v : (M,) virtual-control norms ||r - E' E'⁺ r||
-    """
-    L = ch.L if L is None else L
-    pinv = np.linalg.pinv(ch.E_c)
-    p = r_hat @ pinv.T
-    v = np.linalg.norm(r_hat - p @ ch.E_c.T, axis=1)
-    qn = np.linalg.norm(z_hat @ L.T, axis=1)
-    return np.linalg.norm(p, axis=1) / np.maximum(qn, 1e-300), v
-
-
 def sample_times(t_nodes: np.ndarray, per_node: int, rng: np.random.Generator) -> np.ndarray:
     """Sample times around every node: uniform on [t_i - h_{i-1}/2, t_i + h_i/2] ∩ [t_1, t_N],
     the node time itself first. Shape (N, per_node)."""
@@ -92,16 +73,17 @@ def sample_times(t_nodes: np.ndarray, per_node: int, rng: np.random.Generator) -
 
 def estimate_gamma(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
                    A_nodes: np.ndarray, B_nodes: np.ndarray, scaling: Scaling,
-                   ch: ChannelMatrices, p: ModelParams, samples_per_node: int,
+                   mult: Multipliers, p: ModelParams, samples_per_node: int,
                    rng: np.random.Generator, input_mask: np.ndarray | None = None,
                    chunk: int = 20000) -> LipschitzEstimate:
-    """γ_i = max over the samples of node i of Γ*(η_s), eq. (3.72).
+    """γ_{o,i} = max over the samples of node i of Γ*_o(η_s), eq. (3.72), per output group o.
 
     Parameters
     ----------
     ref : dense reference;  Q_hat, Y_hat : (N, 13, 13), (N, nu, 13) scaled funnel to sample
     A_nodes, B_nodes : physical node Jacobians (N, 13, 13), (N, 13, 6)
-    scaling : state/input scaling;  ch : channels;  p : model parameters
+    scaling : state/input scaling;  mult : multiplier structure on the active inputs
+    p : model parameters
     samples_per_node : N_s;  rng : seeded generator
     input_mask : (6,) bool, the inputs the funnel controls (default all)
 
@@ -116,9 +98,8 @@ def estimate_gamma(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
     ts = sample_times(t_nodes, samples_per_node, rng).ravel()
     node_of = np.repeat(np.arange(N), samples_per_node)
     s = unit_ball_samples(rng, len(ts), n)
-    gam = np.zeros(N)
+    gam = np.zeros((N, len(mult.E)))
     vmax = 0.0
-    L = np.hstack([ch.L_x, ch.L_u[:, mask]])
     for a in range(0, len(ts), chunk):
         sl = slice(a, a + chunk)
         tt = ts[sl]
@@ -139,7 +120,7 @@ def estimate_gamma(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
         Bt = interpolate_nodes(t_nodes, B_nodes, tt)
         r = (dynamics(xr + eta, ur + xi, p) - dynamics(xr, ur, p)
              - np.einsum("mij,mj->mi", At, eta) - np.einsum("mij,mj->mi", Bt, xi))
-        g, v = gamma_star(r / scaling.sx, np.hstack([eta_h, xi_h]), ch, L)
+        g, v = group_ratios(r / scaling.sx, np.hstack([eta_h, xi_h]), mult)
         np.maximum.at(gam, node_of[sl], g)
         vmax = max(vmax, float(v.max()))
     return LipschitzEstimate(gamma=gam, residual_max=vmax, samples=len(ts))

@@ -1,27 +1,39 @@
 """The funnel SDP (3.77) with its variants (3.82), (3.86), assembled once as conic data.
 
-In scaled units (see :mod:`guidance.funnel.scaling`) Q̂_i, Ŷ_i are node values, Q(t), Y(t) are
-linear between nodes and ν_j = 1/λ is constant on interval j. After the Schur complement of the
--νI block belonging to E, the invariance DLMI (3.75) on interval j = [t_i, t_k] reads
+In scaled units (see :mod:`guidance.funnel.scaling`) Q̂_i, Ŷ_i are node values and Q(t), Y(t) are
+linear between nodes. The nonlinear channels enter through a local multiplier structure
+(:mod:`guidance.funnel.multipliers`): output groups E_o with multipliers ν_o = 1/λ_o and input
+groups G_g = L_g [Q; Y] with weights τ_g, all constant on each interval j. After the Schur
+complement of the -ν I blocks belonging to E, the invariance DLMI (3.75) on interval
+j = [t_i, t_k] reads
 
-    [ F(t) - Q̇_j + ν_j E'E'ᵀ + c_w    γ(t) G(t)ᵀ ]
-    [ γ(t) G(t)                     -ν_j I      ]  ⪯ 0,        G = L_x Q + L_u Y,
+    [ F(t) - Q̇_j + Σ_o ν_o,j E_o E_oᵀ + c_w    G(t)ᵀ Γ_j  ]
+    [ Γ_j G(t)                             -T_j       ]  ⪯ 0,    T_j = diag(τ_g,j I_{n_g}),
 
-with F = QAᵀ + AQ + BY + YᵀBᵀ + α Q (3.55), E', L the compressed channel factors. It is
-equivalent to the (13 + n_p + n_q)-row form of (3.75) and has 13 + rank L rows. With Q, A, B
-interpolated linearly the matrix is Σ σ_a σ_b L_ab, so each interval gets its two node LMIs
-L_ii, L_kk and the cross term L_ik + L_ki (3.77). The robust condition (3.86) is the same matrix
-with α replaced by α + λ_w and c_w = F_w F_wᵀ / λ_w (Schur complement of its -λ_w I block,
-disturbance input F_w, G_w = 0 for additive disturbances); otherwise c_w = 0.
+with F = QAᵀ + AQ + BY + YᵀBᵀ + α Q (3.55), G = L_x Q + L_u Y, Γ_j = diag(γ̄_g,j I_{n_g}) and
+the coupling
 
-Feasibility: Q̂_i ⪯ Q̂_bound,i and [Q̂_i Ŷ_iᵀ; Ŷ_i R̂_max,i] ⪰ 0 (3.63)-(3.64). Objective:
+    ρ_og,j² τ_g,j² ≤ s_og,j ν_o,j (rotated second-order cones),   Σ_o s_og,j ≤ τ_g,j,
+
+i.e. τ_g Σ_o ρ_og²/ν_o ≤ 1 with ρ_og = γ_o/γ̄_g (:func:`guidance.funnel.multipliers.gamma_scales`):
+the term γ² Gᵀ G / ν of (3.75) per group. For the thesis multiplier (3.67) (one group, ρ = 1)
+it is exactly (3.75) with τ = ν. γ_o,j is the larger of the two node estimates of the interval
+(the sampling of node i covers the half intervals beside it).
+The LMI has 13 + Σ n_g rows. With Q, A, B interpolated linearly the matrix is Σ σ_a σ_b L_ab, so
+each interval gets its two node LMIs L_ii, L_kk and the cross term L_ik + L_ki (3.77). The robust
+condition (3.86) is the same matrix with α replaced by α + λ_w and c_w = F_w F_wᵀ / λ_w (Schur
+complement of its -λ_w I block, disturbance input F_w, G_w = 0 for additive disturbances);
+otherwise c_w = 0.
+
+Feasibility: Q̂_i ⪯ Q̂_bound,i and [Q̂_i Ŷ_iᵀ; Ŷ_i R̂_max,i] ⪰ 0 (3.63)-(3.64), and the speed
+limit Q̂_vv,i ⪯ Ŝ_i when given. Objective:
 max log det Q̂_1 (3.77), or -w_Q0 log det Q̂_1 + Σ_{i≥2} w_Q λ_i with Q̂_i ⪯ λ_i I (3.82).
 log det uses [Q̂_1 Z; Zᵀ diag Z] ⪰ 0 (Z lower triangular) and exponential cones t_k ≤ log Z_kk.
 
 Every LMI is imposed with margin ε (⪯ -ε I, ⪰ ε I) so that a solution passes an independent
-eigenvalue check despite solver residuals. The conic data are built once per reference; γ
-enters only as a column scaling of the G blocks and the bound Q̂_bound only in the constants, so
-a new γ-iteration costs a sparse update, not a rebuild.
+eigenvalue check despite solver residuals. The conic data are built once per reference; γ enters
+only as a row scaling of the G blocks (γ̄) and of the cone rows ρ τ, and the bound Q̂_bound only
+in the constants, so a new γ-iteration costs a sparse update, not a rebuild.
 """
 
 from __future__ import annotations
@@ -33,7 +45,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from guidance.funnel.channels import ChannelMatrices
+from guidance.funnel.multipliers import Multipliers, gamma_scales
 
 
 class FunnelInfeasible(RuntimeError):
@@ -98,6 +110,12 @@ def sym_from_entries(v: np.ndarray, n: int) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- data
 
+#: Scale of the multiplier variables: the solver works with (ν, τ, s) / MULT_SCALE, which are of
+#: order one (ν, τ themselves are 1e-5 to 1e-3 in scaled units). The coupling cones are
+#: homogeneous, so only the LMI columns carry the factor. Unscaled, Clarabel met the cones only to
+#: a few per cent of these small values and the certificate failed.
+MULT_SCALE = 1.0e-3
+
 
 @dataclass(frozen=True)
 class SDPSolution:
@@ -105,7 +123,9 @@ class SDPSolution:
 
     Attributes
     ----------
-    Q : (N, 13, 13), Y : (N, nu, 13), nu : (N-1,) ν per interval, lam : (N-1,) λ^Q or None
+    Q : (N, 13, 13), Y : (N, nu, 13)
+    nu : (N-1, n_o) ν per interval and output group;  tau : (N-1, n_g) τ per input group
+    s : (N-1, n_pairs) the auxiliaries of the coupling cones;  lam : (N-1,) λ^Q or None
     status : solver status string;  iterations : solver iterations;  solve_time_s : wall time
     objective : primal objective;  solver : solver name
     """
@@ -113,6 +133,8 @@ class SDPSolution:
     Q: np.ndarray
     Y: np.ndarray
     nu: np.ndarray
+    tau: np.ndarray
+    s: np.ndarray
     lam: np.ndarray | None
     status: str
     iterations: int
@@ -163,20 +185,22 @@ class FunnelSDP:
     t : (N,) node times
     A, B : (N, 13, 13), (N, 13, nu) scaled Jacobians at the nodes
     R_max : (N, nu, nu) scaled input bounds
-    channels : compressed channel factors (E_c, L restricted to the active inputs)
+    mult : multiplier structure of the channels on the active inputs, or None for γ = 0
+        (channel-free LMIs of order 13)
     alpha : decay rate
     objective : ``"original"`` (3.77) or ``"balanced"`` (3.82)
     w_q0, w_q : weights of (3.82)
     disturbance : (13, n_w) scaled disturbance input F_w for the robust condition (3.86), or None
     lambda_w : λ_w of (3.86)
     margin : strictness margin ε of every LMI
+    speed_bound : (N, 3, 3) scaled bounds Ŝ_i of the velocity block, Q̂_vv,i ⪯ Ŝ_i (the speed
+        limit, :func:`guidance.funnel.feasible.speed_bounds`), or None
     """
 
-    def __init__(self, t, A, B, R_max, channels: ChannelMatrices, alpha: float,
+    def __init__(self, t, A, B, R_max, mult: Multipliers | None, alpha: float,
                  objective: str = "original", w_q0: float = 1.0, w_q: float = 15.0,
                  disturbance: np.ndarray | None = None, lambda_w: float = 0.01,
-                 margin: float = 1e-6, L_u: np.ndarray | None = None,
-                 with_channels: bool = True):
+                 margin: float = 1e-6, speed_bound: np.ndarray | None = None):
         t = np.asarray(t, float)
         self.t = t
         self.N = N = len(t)
@@ -184,14 +208,17 @@ class FunnelSDP:
         self.m_u = mu = B.shape[-1]
         self.objective = objective
         self.margin = margin
-        E_c = channels.E_c
-        L_x = channels.L_x
-        L_u = channels.L_u if L_u is None else L_u
-        if not with_channels:  # γ = 0: the channel blocks vanish (ν → 0), LMIs are 13×13
-            E_c = np.zeros((n, 0))
-            L_x = np.zeros((0, n))
-            L_u = np.zeros((0, mu))
-        self.with_channels = with_channels
+        self.mult = mult
+        self.with_channels = with_channels = mult is not None
+        if with_channels:
+            L_all = mult.L_all
+            L_x, L_u = L_all[:, :n], L_all[:, n:]
+            row_group = mult.input_rows
+            n_o, n_g, n_p = len(mult.E), len(mult.L), len(mult.pairs)
+        else:
+            L_x, L_u = np.zeros((0, n)), np.zeros((0, mu))
+            row_group = np.zeros(0, int)
+            n_o = n_g = n_p = 0
         self.r = r = L_x.shape[0]
         s = n + r
         self.s = s
@@ -199,6 +226,7 @@ class FunnelSDP:
         alpha_eff = alpha + (lambda_w if disturbance is not None else 0.0)
         c_w = (disturbance @ disturbance.T / lambda_w) if disturbance is not None else np.zeros((n, n))
         self.robust = disturbance is not None
+        J = N - 1
 
         # ---- variables
         nq, ny = n * (n + 1) // 2, mu * n
@@ -206,8 +234,12 @@ class FunnelSDP:
         self.q_idx = np.arange(N)[:, None] * per + np.arange(nq)[None, :]
         self.y_idx = np.arange(N)[:, None] * per + nq + np.arange(ny)[None, :]
         nv = N * per
-        self.nu_idx = nv + np.arange(N - 1) if with_channels else np.zeros(0, int)
-        nv += len(self.nu_idx)
+        self.nu_idx = nv + np.arange(J * n_o).reshape(J, n_o)
+        nv += J * n_o
+        self.tau_idx = nv + np.arange(J * n_g).reshape(J, n_g)
+        nv += J * n_g
+        self.s_idx = nv + np.arange(J * n_p).reshape(J, n_p)
+        nv += J * n_p
         self.z_idx = nv + np.arange(nq)  # lower-triangular Z of log det, (i >= j) entries
         nv += nq
         self.t_idx = nv + np.arange(n)
@@ -242,7 +274,12 @@ class FunnelSDP:
             return M[..., ii, jj] * w
 
         bs = _Builder()
-        gb = _Builder()  # the γ-scaled G blocks (same rows)
+        gG = _Builder()  # the G blocks, rows scaled by γ̄_g,j (same rows as bs)
+        gb = _Builder()  # the ρ-scaled entries of the coupling cones (same rows)
+        # svec positions of the G block (upper triangle: row < n <= column) and their group
+        pos_G = np.flatnonzero((ii < n) & (jj >= n))
+        pos_group = row_group[jj[pos_G] - n] if r else np.zeros(0, int)
+        G_rows, G_int, G_grp = [], [], []
 
         # TL contributions, vectorised over nodes
         def tl_q(Ax):  # (J, nq, n, n): QB Axᵀ + Ax QB + α QB
@@ -255,11 +292,10 @@ class FunnelSDP:
 
         g_q = sv(full(bl=np.einsum("ra,kab->krb", L_x, QB)))  # (nq, T)
         g_y = sv(full(bl=np.einsum("ra,kab->krb", L_u, YB)))  # (ny, T)
-        ee = E_c @ E_c.T
-        nu_col = sv(full(tl=ee, br=-np.eye(r)))  # (T,)
+        nu_cols = [sv(full(tl=Eo @ Eo.T)) for Eo in (mult.E if with_channels else ())]
+        tau_cols = [sv(full(br=-np.diag((row_group == g).astype(float)))) for g in range(n_g)]
         qdot = sv(full(tl=QB))  # (nq, T) per unit coefficient
         eye_s = np.eye(s)
-        J = N - 1
         il, ik = np.arange(J), np.arange(1, N)
         Ai, Ak, Bi, Bk = A[il], A[ik], B[il], B[ik]
         inv_dt = (1.0 / dt)[:, None, None]
@@ -271,7 +307,6 @@ class FunnelSDP:
             factor = 2.0 if kind == "cross" else 1.0
             const = sv(-(factor * full(tl=c_w, br=np.zeros((r, r)))) - margin * eye_s)
             starts = np.array([bs.block(T, const) for _ in range(J)])
-            gb.m = bs.m
             R = starts[:, None, None] + rows_T[None, None, :]  # (J, 1, T)
             if kind == "node_i":
                 cq_i, cq_k = tlq_i + qdot[None] * inv_dt, -qdot[None] * inv_dt
@@ -293,14 +328,20 @@ class FunnelSDP:
                 bs.terms(R, self.y_idx[il][:, :, None], cy_i)
             if cy_k is not None:
                 bs.terms(R, self.y_idx[ik][:, :, None], cy_k)
-            if with_channels:
-                bs.terms(R[:, 0, :], self.nu_idx[:, None], factor * nu_col[None, :])
+            for o, col in enumerate(nu_cols):
+                bs.terms(R[:, 0, :], self.nu_idx[:, o][:, None], MULT_SCALE * factor * col[None, :])
+            for g, col in enumerate(tau_cols):
+                bs.terms(R[:, 0, :], self.tau_idx[:, g][:, None], MULT_SCALE * factor * col[None, :])
             for flag, nodes in ((g_i, il), (g_k, ik)):
                 if flag and with_channels:
-                    gb.terms(R, self.q_idx[nodes][:, :, None], g_q[None])
-                    gb.terms(R, self.y_idx[nodes][:, :, None], g_y[None])
+                    gG.terms(R, self.q_idx[nodes][:, :, None], g_q[None])
+                    gG.terms(R, self.y_idx[nodes][:, :, None], g_y[None])
+            G_rows.append((starts[:, None] + pos_G[None, :]).ravel())
+            G_int.append(np.repeat(np.arange(J), len(pos_G)))
+            G_grp.append(np.tile(pos_group, J))
             self.lmi_rows.extend((int(st), kind, j) for j, st in enumerate(starts))
         self.n_lmi_rows = bs.m
+        self.G_rows, self.G_int, self.G_grp = (np.concatenate(a) for a in (G_rows, G_int, G_grp))
         # ---- Q_i ⪯ Q_bound,i : s = svec(Q_bound - Q)
         Tq = n * (n + 1) // 2
         self.qbound_start = bs.m
@@ -321,6 +362,14 @@ class FunnelSDP:
             st = bs.block(Tu, svec(M0 - 100.0 * margin * np.eye(su)))
             bs.terms(st + np.arange(Tu)[None, :], self.q_idx[i][:, None], -svec(QBf))
             bs.terms(st + np.arange(Tu)[None, :], self.y_idx[i][:, None], -svec(YBf))
+        # ---- speed: Q̂_vv,i ⪯ (1 - δ) Ŝ_i (feasible.speed_bounds), s = svec(Ŝ - Q̂_vv)
+        n_speed = 0 if speed_bound is None else N
+        if speed_bound is not None:
+            vs = slice(4, 7)
+            QBv = QB[:, vs, vs]
+            for i in range(N):
+                st = bs.block(6, svec((1.0 - 1000.0 * margin) * speed_bound[i]))
+                bs.terms(st + np.arange(6)[None, :], self.q_idx[i][:, None], svec(QBv))
         # ---- log det Q_1: [Q1 Z; Zᵀ diag Z] ⪰ 0
         s2 = 2 * n
         T2 = s2 * (s2 + 1) // 2
@@ -349,10 +398,31 @@ class FunnelSDP:
             st = bs.block(3, np.array([0.0, 1.0, 0.0]))
             bs.terms(np.array([st, st + 2]), np.array([self.t_idx[kk], self.z_diag[kk]]),
                      np.array([-1.0, -1.0]))
+        # ---- coupling cones: (s + ν, 2ρ τ, s - ν) ∈ SOC(3) per pair (o, g) and interval,
+        # and (1 - δ) τ_g - Σ_o s_og ≥ 0 per input group and interval (δ = 1000 ε)
+        self.soc_start = bs.m
+        n_soc = J * n_p
+        if n_soc:
+            po = np.array([o for o, _ in mult.pairs])
+            pg = np.array([g for _, g in mult.pairs])
+            st = bs.block(3 * n_soc, np.zeros(3 * n_soc)) + 3 * np.arange(n_soc).reshape(J, n_p)
+            sv_, nv_, tv_ = self.s_idx, self.nu_idx[:, po], self.tau_idx[:, pg]
+            bs.terms(st, sv_, -1.0)
+            bs.terms(st, nv_, -1.0)
+            bs.terms(st + 2, sv_, -1.0)
+            bs.terms(st + 2, nv_, 1.0)
+            gb.terms(st + 1, tv_, -2.0)
+            self.rho_rows = st + 1  # (J, n_p): row scaled by ρ_og,j
+            lin = bs.block(J * n_g, np.zeros(J * n_g)) + np.arange(J * n_g).reshape(J, n_g)
+            bs.terms(lin, self.tau_idx, -(1.0 - 1000.0 * margin))
+            bs.terms(lin[:, pg], self.s_idx, 1.0)
+        self.n_lin = J * n_g if n_soc else 0
+        self.n_soc = n_soc
         self.m = bs.m
-        gb.m = bs.m
+        gb.m = gG.m = bs.m
         self.A_static = bs.matrix(self.nvar)
-        self.A_gamma = gb.matrix(self.nvar)
+        self.A_G = gG.matrix(self.nvar)
+        self.A_rho = gb.matrix(self.nvar)
         self.b0 = np.concatenate(bs.b)
         self.q = np.zeros(self.nvar)
         self.q[self.t_idx] = -w_q0
@@ -360,12 +430,16 @@ class FunnelSDP:
             self.q[self.lam_idx] = w_q
         cones = [clarabel.PSDTriangleConeT(s)] * (3 * J)
         cones += [clarabel.PSDTriangleConeT(n)] * N + [clarabel.PSDTriangleConeT(su)] * N
+        cones += [clarabel.PSDTriangleConeT(3)] * n_speed
         cones += [clarabel.PSDTriangleConeT(s2)]
         if self.lam_idx is not None:
             cones += [clarabel.PSDTriangleConeT(n)] * (N - 1)
         cones += [clarabel.ExponentialConeT()] * n
+        cones += [clarabel.SecondOrderConeT(3)] * self.n_soc
+        if self.n_lin:
+            cones += [clarabel.NonnegativeConeT(self.n_lin)]
         self.cones = cones
-        self.psd_sizes = [s] * (3 * J) + [n] * N + [su] * N + [s2] + (
+        self.psd_sizes = [s] * (3 * J) + [n] * N + [su] * N + [3] * n_speed + [s2] + (
             [n] * (N - 1) if self.lam_idx is not None else [])
         self.Tq = Tq
         self.direct_method = "faer"
@@ -392,11 +466,15 @@ class FunnelSDP:
     # ------------------------------------------------------------------ data for one solve
 
     def data(self, gamma: np.ndarray, q_bound: np.ndarray) -> tuple[sp.csc_matrix, np.ndarray]:
-        """Conic data (A, b) for node Lipschitz constants ``gamma`` (N,) and bounds Q̂_bound."""
-        col_gamma = np.zeros(self.nvar)
-        col_gamma[self.q_idx] = np.asarray(gamma, float)[:, None]
-        col_gamma[self.y_idx] = np.asarray(gamma, float)[:, None]
-        A = (self.A_static + self.A_gamma @ sp.diags(col_gamma)).tocsc()
+        """Conic data (A, b) for node Lipschitz constants ``gamma`` (N, n_o) and bounds Q̂_bound."""
+        A = self.A_static
+        if self.n_soc:
+            gbar, rho = gamma_scales(np.asarray(gamma, float).reshape(self.N, -1), self.mult)
+            row = np.zeros(self.m)
+            row[self.G_rows] = gbar[self.G_int, self.G_grp]
+            row[self.rho_rows] = rho
+            A = A + sp.diags(row) @ (self.A_G + self.A_rho)
+        A = A.tocsc()
         b = self.b0.copy()
         st = self.qbound_start
         # Q ⪯ (1 - δ) Q_bound: the relative margin δ = 1000 ε keeps the certificate of this
@@ -462,15 +540,20 @@ class FunnelSDP:
         Q = sym_from_entries(z[self.q_idx], n)
         Y = z[self.y_idx].reshape(self.N, mu, n)
         lam = z[self.lam_idx] if self.lam_idx is not None else None
-        nu = z[self.nu_idx] if self.with_channels else np.zeros(self.N - 1)
-        return SDPSolution(Q=Q, Y=Y, nu=nu, lam=lam, status=status,
+        k = MULT_SCALE  # the solver's variables are (ν, τ, s) / MULT_SCALE
+        return SDPSolution(Q=Q, Y=Y, nu=k * z[self.nu_idx], tau=k * z[self.tau_idx],
+                           s=k * z[self.s_idx],
+                           lam=lam, status=status,
                            iterations=iters, solve_time_s=elapsed, objective=obj, solver=solver)
 
     def _solve_scs(self, A, b, tol, verbose):
         """SCS: same data with each PSD block permuted to SCS's lower-triangle order."""
         import scs
 
-        perm = []
+        # SCS cone order: linear, second-order, PSD, exponential
+        n_psd = self.n_psd_rows
+        lin0 = self.m - self.n_lin
+        perm = list(range(lin0, self.m)) + list(range(self.soc_start, lin0))
         row = 0
         for size in self.psd_sizes:
             ii, jj, _ = svec_indices(size)
@@ -479,10 +562,10 @@ class FunnelSDP:
             order = [pos[(j, i)] for j in range(size) for i in range(j, size)]
             perm.extend(row + np.array(order))
             row += size * (size + 1) // 2
-        perm.extend(range(row, self.m))
+        perm.extend(range(n_psd, self.soc_start))
         perm = np.array(perm)
         data = {"A": A[perm].tocsc(), "b": b[perm], "c": self.q}
-        cone = {"s": self.psd_sizes, "ep": self.n}
+        cone = {"l": self.n_lin, "q": [3] * self.n_soc, "s": self.psd_sizes, "ep": self.n}
         solver = scs.SCS(data, cone, eps_abs=tol, eps_rel=tol, verbose=verbose, max_iters=20000)
         out = solver.solve()
         info = out["info"]

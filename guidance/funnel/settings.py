@@ -15,6 +15,8 @@ Vec3 = tuple[float, float, float]
 VARIANTS = ("original", "balanced", "robust")
 #: Accepted values of :attr:`FunnelSettings.inner_solver`.
 SOLVERS = ("clarabel", "scs")
+#: Accepted values of :attr:`FunnelSettings.multipliers` (:mod:`guidance.funnel.multipliers`).
+MULTIPLIERS = ("channels", "single")
 
 
 @dataclass(frozen=True)
@@ -27,6 +29,11 @@ class FunnelSettings:
         ``"original"`` objective (3.65)/(3.77); ``"balanced"`` objective (3.82);
         ``"robust"``: the γ-iteration of the original problem, then one solve with the robust
         invariance condition (3.86) for the scenario's disturbance bounds (thesis §4.2.3).
+    multipliers : str
+        Local multiplier structure of the nonlinear channels (:mod:`guidance.funnel.multipliers`):
+        ``"channels"`` (default) one multiplier and one γ per output group of the channel table
+        of §4.2.1 (m, v, Θ, ω), each bounded by the inputs of its own channels; ``"single"`` the
+        thesis multiplier (3.67), one γ for all channels against all inputs.
     alpha : float
         Decay rate α of eq. (3.43).
     kappa_tol : float
@@ -66,6 +73,7 @@ class FunnelSettings:
     """
 
     variant: str = "original"
+    multipliers: str = "channels"
     alpha: float = 0.05
     kappa_tol: float = 0.5
     width: float = 15.0

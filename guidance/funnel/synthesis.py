@@ -1,6 +1,8 @@
 """The γ-iteration, thesis Algorithm 1, with the balanced (3.82) and robust (3.86) variants.
 
-1. Q_max, R_max at every node (3.59), (3.62); scaling from them.
+1. Q_max, R_max at every node (3.59), (3.62), and the speed bound; scaling from them. The
+   channels enter through the multiplier structure of ``settings.multipliers``
+   (:mod:`guidance.funnel.multipliers`): γ is one value per node and output group.
 2. γ = 0: solve (3.77) → Q_0, Y_0, which gives the first gain K_0 = Y_0 Q_0⁻¹.
 3. Iterate: γ by sampling (3.72)-(3.73) over the region ε(Q_max,i) with K = Y_max,i Q_max,i⁻¹
    (Q_max,1 = Q_0, Y_max,1 = Y_0); solve (3.77); fill ratio κ at t_0 (3.79) against the region;
@@ -28,10 +30,10 @@ import numpy as np
 
 from guidance.dynamics import jacobians
 from guidance.funnel.certificate import Certificate, check_certificate, lmi_matrices
-from guidance.funnel.channels import ChannelMatrices, channel_matrices
-from guidance.funnel.feasible import feasible_ellipsoids
+from guidance.funnel.feasible import feasible_ellipsoids, speed_bounds
 from guidance.funnel.lipschitz import estimate_gamma
 from guidance.funnel.lmi import FunnelInfeasible, FunnelSDP, FunnelSolveFailed, SDPSolution
+from guidance.funnel.multipliers import make_multipliers
 from guidance.funnel.reference import dense_reference
 from guidance.funnel.scaling import Scaling, scaling_from_bounds
 from guidance.funnel.settings import FunnelSettings
@@ -64,7 +66,8 @@ class FunnelResult:
     Attributes
     ----------
     Q : (N, 13, 13), Y : (N, 6, 13), K : (N, 6, 13) with K_i = Y_i Q_i⁻¹
-    alpha : decay rate;  gamma : (N,) Lipschitz constants used in the final solve
+    alpha : decay rate;  gamma : (N, n_o) Lipschitz constants used in the final solve, per
+    node and output group of the multiplier structure (``multipliers``: their names)
     Q_max, R_max : feasible ellipsoids (3.59), (3.62)
     iterations : table rows;  converged : κ ≥ κ_tol reached
     certificate : LMI check of the final solve;  gamma_posterior : (N,) γ re-estimated on the
@@ -84,6 +87,7 @@ class FunnelResult:
     gamma_posterior: np.ndarray
     time_s: float
     variant: str
+    multipliers: tuple[str, ...] = ("all",)
     timings: dict = field(default_factory=dict)
 
     def entry_projection(self) -> np.ndarray:
@@ -176,21 +180,24 @@ def synthesize_funnel(
     Bh = scaling.b_to_scaled(B)[:, :, mask]
     Rh = scaling.r_to_scaled(r_max)[:, mask][:, :, mask]
     Qmax_h = scaling.q_to_scaled(q_max)
-    ch: ChannelMatrices = channel_matrices()
-    L_u = ch.L_u[:, mask]
+    v_bound = speed_bounds(x_ref[:, 4:7], constraints.speed_max)
+    if v_bound is not None:
+        v_bound = v_bound / scaling.sx[4:7, None] / scaling.sx[None, 4:7]
+    mult = make_multipliers(s.multipliers).restricted(mask)
     ref = dense_reference(t, x_ref, u_ref, p)
     timings["setup_s"] = time.perf_counter() - t_start
 
     objective = "balanced" if s.variant == "balanced" else "original"
     tb = time.perf_counter()
-    sdp = FunnelSDP(t, Ah, Bh, Rh, ch, s.alpha, objective=objective, w_q0=s.w_q0, w_q=s.w_q,
-                    margin=s.lmi_margin, L_u=L_u)
+    sdp = FunnelSDP(t, Ah, Bh, Rh, mult, s.alpha, objective=objective, w_q0=s.w_q0, w_q=s.w_q,
+                    margin=s.lmi_margin, speed_bound=v_bound)
     timings["build_s"] = time.perf_counter() - tb
     sdp.on_retry = lambda msg: say(f"funnel: clarabel {msg}")
     size = sdp.size
     say(f"funnel: N = {N} nodes, {size['lmis']} invariance LMIs of {size['lmi_size']}x"
         f"{size['lmi_size']}, {size['variables']} variables, {size['rows']} cone rows "
-        f"(built in {timings['build_s']:.2f} s)")
+        f"(built in {timings['build_s']:.2f} s); multipliers {s.multipliers}: output groups "
+        f"{', '.join(mult.outputs)}")
 
     rows: list[FunnelIteration] = []
 
@@ -206,10 +213,10 @@ def synthesize_funnel(
         say(format_iteration(row))
 
     inner = s.inner_solver
-    gamma = np.zeros(N)
+    gamma = np.zeros((N, len(mult.E)))
     say("funnel: iteration 0 (gamma = 0, channel-free LMIs) ...")
-    sdp0 = FunnelSDP(t, Ah, Bh, Rh, ch, s.alpha, objective=objective, w_q0=s.w_q0, w_q=s.w_q,
-                     margin=s.lmi_margin, L_u=L_u, with_channels=False)
+    sdp0 = FunnelSDP(t, Ah, Bh, Rh, None, s.alpha, objective=objective, w_q0=s.w_q0,
+                     w_q=s.w_q, margin=s.lmi_margin, speed_bound=v_bound)
     sol = sdp0.solve(gamma, Qmax_h, solver=inner)
     record(0, sol, fill_ratio(sol.Q[0], Qmax_h[0]), gamma, 0.0, sdp0.size)
     # Sampling region (Q_max,1, Y_max,1) = (Q_0, Y_0) as in Algorithm 1.
@@ -221,11 +228,12 @@ def synthesize_funnel(
         tg = time.perf_counter()
         # common random numbers: the same times and unit-ball directions every iteration, so
         # γ on the region and γ on the new funnel differ only through Q and K
-        est = estimate_gamma(ref, Qb, Yb, A, B, scaling, ch, p, s.samples_per_node,
+        est = estimate_gamma(ref, Qb, Yb, A, B, scaling, mult, p, s.samples_per_node,
                              np.random.default_rng([seed, 1]), input_mask=mask)
         gamma_it = est.gamma if last_post is None else np.maximum(est.gamma, last_post)
         g_time = time.perf_counter() - tg
-        say(f"funnel: iteration {it}: gamma max {gamma_it.max():.4g} (|v| max "
+        per_group = ", ".join(f"{name} {g:.3g}" for name, g in zip(mult.outputs, gamma_it.max(0)))
+        say(f"funnel: iteration {it}: gamma max {per_group} (|v| max "
             f"{est.residual_max:.1e}), solving SDP ...")
         try:
             sol = sdp.solve(gamma_it, Qmax_h, solver=inner)
@@ -238,13 +246,14 @@ def synthesize_funnel(
         gamma = gamma_it
         last = sol
         # validity: γ re-sampled on the new funnel with its own gain must not exceed γ used
-        post = estimate_gamma(ref, sol.Q, sol.Y, A, B, scaling, ch, p, s.samples_per_node,
+        post = estimate_gamma(ref, sol.Q, sol.Y, A, B, scaling, mult, p, s.samples_per_node,
                               np.random.default_rng([seed, 1]), input_mask=mask).gamma
         g_time = time.perf_counter() - tg - sol.solve_time_s
         record(it, sol, kappa, gamma, g_time)
         valid = bool(np.all(post <= gamma))
         say(f"funnel: iteration {it}: gamma on the new funnel / gamma used: max "
-            f"{np.max(post / gamma):.3f} ({'valid' if valid else 'NOT valid'})")
+            f"{np.max(post / np.maximum(gamma, 1e-300)):.3f} "
+            f"({'valid' if valid else 'NOT valid'})")
         if valid and kappa >= s.kappa_tol:
             converged = True
             break
@@ -266,8 +275,9 @@ def synthesize_funnel(
         dist = disturbance_input(disturbance_bounds, scaling)
         say("funnel: robust solve with the disturbance bounds (3.86) ...")
         tb = time.perf_counter()
-        rsdp = FunnelSDP(t, Ah, Bh, Rh, ch, s.alpha, objective="original", w_q0=s.w_q0,
-                         disturbance=dist, lambda_w=s.lambda_w, margin=s.lmi_margin, L_u=L_u)
+        rsdp = FunnelSDP(t, Ah, Bh, Rh, mult, s.alpha, objective="original", w_q0=s.w_q0,
+                         disturbance=dist, lambda_w=s.lambda_w, margin=s.lmi_margin,
+                         speed_bound=v_bound)
         timings["build_robust_s"] = time.perf_counter() - tb
         try:
             final = rsdp.solve(gamma, Qmax_h, solver="clarabel")
@@ -288,17 +298,17 @@ def synthesize_funnel(
         final = sdp.solve(gamma, Qmax_h, solver="clarabel")
         record(len(rows), final, fill_ratio(final.Q[0], Qb[0]), gamma, 0.0)
 
-    final = _shrink_into_bounds(final, Qmax_h, Rh, say)
+    final = _shrink_into_bounds(final, Qmax_h, Rh, v_bound, say)
     tc = time.perf_counter()
-    mats = lmi_matrices(t, final.Q, final.Y, final.nu, gamma, Ah, Bh, Rh, Qmax_h, ch, s.alpha,
-                        L_u=L_u, disturbance=dist, lambda_w=s.lambda_w)
+    mats = lmi_matrices(t, final, gamma, Ah, Bh, Rh, Qmax_h, mult, s.alpha,
+                        disturbance=dist, lambda_w=s.lambda_w, speed_bound=v_bound)
     cert = check_certificate(mats, s.certificate_tol)
     timings["certificate_s"] = time.perf_counter() - tc
     say(f"funnel: certificate {'PASSED' if cert.passed else 'FAILED'}: worst rescaled eigenvalue "
         f"margin {cert.worst_margin:.3e} ({cert.worst_constraint}) over {len(mats)} matrices")
     Q, Y, K = _to_physical(final, scaling, mask)
     tp = time.perf_counter()
-    post = estimate_gamma(ref, final.Q, final.Y, A, B, scaling, ch, p, 4 * s.samples_per_node,
+    post = estimate_gamma(ref, final.Q, final.Y, A, B, scaling, mult, p, 4 * s.samples_per_node,
                           np.random.default_rng([seed, 10_000]), input_mask=mask).gamma
     timings["posterior_gamma_s"] = time.perf_counter() - tp
     ratio = np.max(post / np.maximum(gamma, 1e-300)) if np.any(gamma > 0) else float("inf")
@@ -307,15 +317,17 @@ def synthesize_funnel(
     return FunnelResult(
         Q=Q, Y=Y, K=K, alpha=s.alpha, gamma=gamma, Q_max=q_max, R_max=r_max, iterations=rows,
         converged=converged, certificate=cert, gamma_posterior=post,
-        time_s=time.perf_counter() - t_start, variant=s.variant, timings=timings)
+        time_s=time.perf_counter() - t_start, variant=s.variant, multipliers=mult.outputs,
+        timings=timings)
 
 
 def _shrink_into_bounds(sol: SDPSolution, q_max: np.ndarray, r_max: np.ndarray,
-                        say: Callable[[str], None]) -> SDPSolution:
-    """Scale (Q, Y, ν) by the largest c ≤ 1 that meets Q ⪯ Q_max and Y Q⁻¹ Yᵀ ⪯ R_max exactly.
+                        v_bound: np.ndarray | None, say: Callable[[str], None]) -> SDPSolution:
+    """Scale (Q, Y, ν, τ, s) by the largest c ≤ 1 that meets Q ⪯ Q_max (diagonal),
+    Y Q⁻¹ Yᵀ ⪯ R_max and the speed bound Q_vv ⪯ S exactly.
 
-    The invariance LMIs are homogeneous of degree one in (Q, Y, ν), so they keep their sign;
-    the bounds, which an interior-point solution may miss by its residual, then hold.
+    The invariance LMIs and the coupling cones are homogeneous in (Q, Y, ν, τ, s), so they keep
+    their sign; the bounds, which an interior-point solution may miss by its residual, then hold.
     """
     import dataclasses
 
@@ -326,12 +338,17 @@ def _shrink_into_bounds(sol: SDPSolution, q_max: np.ndarray, r_max: np.ndarray,
         du = 1.0 / np.sqrt(np.diag(R))
         YQY = Y @ np.linalg.solve(Q, Y.T)
         c = min(c, 1.0 / max(np.linalg.eigvalsh(YQY * np.outer(du, du))[-1], 1e-300))
+    if v_bound is not None:
+        for Q, S in zip(sol.Q, v_bound):
+            Li = np.linalg.inv(np.linalg.cholesky(S))
+            c = min(c, 1.0 / np.linalg.eigvalsh(Li @ Q[4:7, 4:7] @ Li.T)[-1])
     if c >= 1.0:
         return sol
     c *= 1.0 - 1e-9
-    say(f"funnel: scaled (Q, Y, nu) by {c:.9f} so the bounds Q <= Q_max, KQK' <= R_max hold "
-        "exactly (solver residual)")
-    return dataclasses.replace(sol, Q=c * sol.Q, Y=c * sol.Y, nu=c * sol.nu)
+    say(f"funnel: scaled (Q, Y, nu, tau) by {c:.9f} so the bounds Q <= Q_max, KQK' <= R_max, "
+        "Q_vv <= S hold exactly (solver residual)")
+    return dataclasses.replace(sol, Q=c * sol.Q, Y=c * sol.Y, nu=c * sol.nu, tau=c * sol.tau,
+                               s=c * sol.s)
 
 
 _GROUPS = (("m", slice(0, 1), 1.0, "kg"), ("r", slice(1, 4), 1.0, "m"),
