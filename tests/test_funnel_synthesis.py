@@ -2,7 +2,7 @@
 
 One synthesis per test session (the ``small_case`` fixture of ``tests/conftest.py``, shared with
 ``tests/test_funnelcheck.py``, where invariance is checked by simulation): the thesis scenario
-with ``planner.nodes = 5`` keeps Algorithm 1 to about half a minute on 2 cores; the full N = 30
+with ``planner.nodes = 5`` keeps Algorithm 1 to about a minute on 2 cores; the full N = 30
 case is measured by ``tools/bench_funnel.py``.
 """
 
@@ -94,3 +94,34 @@ def test_cli_plan_funnel_writes_fields_and_prints_iteration_table(tmp_path, caps
     assert plan.has_funnel and plan.gamma.shape == (5,) and plan.funnel_time_s > 0
     np.testing.assert_allclose(np.einsum("nij,njk->nik", plan.K, plan.Q), plan.Y,
                                rtol=1e-7, atol=1e-6 * np.abs(plan.Y).max())
+
+
+def test_local_search_of_the_outer_problem_raises_the_sampled_gamma(small_case):
+    """(3.70) by sampling (3.72) under-estimates γ; the local search from the best samples only
+    raises it, and finds more than sampling alone at these sample counts."""
+    from guidance.dynamics import jacobians
+    from guidance.funnel.feasible import feasible_ellipsoids
+    from guidance.funnel.lipschitz import estimate_gamma
+    from guidance.funnel.multipliers import make_multipliers
+    from guidance.funnel.reference import dense_reference
+    from guidance.funnel.scaling import Scaling, scaling_from_bounds
+    from guidance.params import model_params
+    from pdgsim.funnelplan import funnel_settings
+
+    scenario, plan, _ = small_case
+    s = funnel_settings(scenario)
+    p = model_params(scenario.vehicle, scenario.environment)
+    q_max, r_max = feasible_ellipsoids(plan.x, plan.u, scenario.vehicle, scenario.constraints, s)
+    mask = np.diag(r_max[0]) > 0
+    sc = scaling_from_bounds(q_max, r_max)
+    sc = Scaling(sx=sc.sx, su=np.where(sc.su > 0, sc.su, 1.0))
+    A, B = jacobians(plan.x, plan.u, p)
+    ref = dense_reference(plan.t, plan.x, plan.u, p)
+    mult = make_multipliers(s.multipliers).restricted(mask)
+    args = (ref, sc.q_to_scaled(plan.Q), sc.y_to_scaled(plan.Y)[:, mask], A, B, sc, mult, p, 200)
+    plain = estimate_gamma(*args, np.random.default_rng([0, 3]), input_mask=mask)
+    refined = estimate_gamma(*args, np.random.default_rng([0, 3]), input_mask=mask,
+                             refine_rounds=8)
+    assert plain.gamma.shape == refined.gamma.shape == (len(plan.t), len(mult.E))
+    assert np.all(refined.gamma >= plain.gamma)
+    assert refined.gamma.sum() > 1.05 * plain.gamma.sum()

@@ -1,11 +1,14 @@
 """Timing of the funnel synthesis (Algorithm 1) per variant on a scenario's SCvx reference.
 
-    python tools/bench_funnel.py [--scenario scenarios/thesis.toml] [--variants original,balanced,robust]
-                                 [--repeats 1] [--set KEY=VALUE ...]
+    python tools/bench_funnel.py [--scenario scenarios/thesis_funnel.toml]
+                                 [--variants original,balanced,robust] [--repeats 1]
+                                 [--set KEY=VALUE ...] [--save-dir DIR]
 
 For each variant: min / median / max over the repeats of the whole synthesis wall time, the
 number of SDP solves, the median SDP time per solve and per solver iteration, the certificate
 margin and the entry projections at t_0 (eq. 4.4). The machine is shared: quote medians.
+``--save-dir`` writes the funnel plan of each variant (last repeat) as DIR/funnel_<variant>.npz,
+for ``tools/funnel_study.py``.
 """
 
 from __future__ import annotations
@@ -14,11 +17,13 @@ import argparse
 import statistics
 import sys
 import time
+from pathlib import Path
 
 from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed
 from guidance.funnel.synthesis import format_projection, synthesize_funnel
 from pdgsim.disturbance import disturbance_bounds
-from pdgsim.funnelplan import funnel_settings
+from pdgsim.funnelplan import funnel_settings, with_funnel
+from pdgsim.planfile import save_plan
 from pdgsim.planning import plan_scenario
 from pdgsim.scenario import load_scenario
 
@@ -31,11 +36,12 @@ def _stats(values: list[float]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="scenarios/thesis.toml")
+    ap.add_argument("--scenario", default="scenarios/thesis_funnel.toml")
     ap.add_argument("--variants", default="original,balanced,robust")
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     ap.add_argument("--quiet", action="store_true", help="no per-iteration progress")
+    ap.add_argument("--save-dir", default=None, help="write DIR/funnel_<variant>.npz")
     args = ap.parse_args(argv)
 
     rows = []
@@ -66,6 +72,10 @@ def main(argv: list[str] | None = None) -> int:
                        f"(worst {res.certificate.worst_margin:.2e}), "
                        f"{'converged' if res.converged else 'not converged'}")
             proj = res.entry_projection()
+            if args.save_dir:
+                out = Path(args.save_dir)
+                out.mkdir(parents=True, exist_ok=True)
+                save_plan(with_funnel(plan, res), out / f"funnel_{variant}.npz")
         rows.append((variant, len(plan.t), totals, solves, sdp_times, per_iter, outcome, proj))
 
     print()

@@ -75,8 +75,15 @@ def estimate_gamma(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
                    A_nodes: np.ndarray, B_nodes: np.ndarray, scaling: Scaling,
                    mult: Multipliers, p: ModelParams, samples_per_node: int,
                    rng: np.random.Generator, input_mask: np.ndarray | None = None,
-                   chunk: int = 20000) -> LipschitzEstimate:
+                   refine_rounds: int = 0, chunk: int = 20000) -> LipschitzEstimate:
     """γ_{o,i} = max over the samples of node i of Γ*_o(η_s), eq. (3.72), per output group o.
+
+    With ``refine_rounds`` > 0 the outer problem (3.70) is solved further than by sampling: from
+    the best sample of every node and group, a local random search on the ellipsoid's surface
+    (16 candidates per round, step shrinking from 0.3 by 0.6 per round, time kept in the node's
+    window) raises the maximum. Γ* grows with the distance from the reference, so the maximum
+    lies on the surface. Plain sampling misses the worst direction in 13 dimensions: 8000 fresh
+    samples per node found up to 1.3x the γ of 2000.
 
     Parameters
     ----------
@@ -86,6 +93,7 @@ def estimate_gamma(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
     p : model parameters
     samples_per_node : N_s;  rng : seeded generator
     input_mask : (6,) bool, the inputs the funnel controls (default all)
+    refine_rounds : rounds of the local search (0: sampling only)
 
     Returns
     -------
@@ -93,23 +101,18 @@ def estimate_gamma(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
     """
     t_nodes = ref.t_nodes
     N, n = Q_hat.shape[0], Q_hat.shape[1]
+    n_o = len(mult.E)
     mask = np.ones(6, bool) if input_mask is None else np.asarray(input_mask, bool)
     su = scaling.su[mask]
-    ts = sample_times(t_nodes, samples_per_node, rng).ravel()
-    node_of = np.repeat(np.arange(N), samples_per_node)
-    s = unit_ball_samples(rng, len(ts), n)
-    gam = np.zeros((N, len(mult.E)))
-    vmax = 0.0
-    for a in range(0, len(ts), chunk):
-        sl = slice(a, a + chunk)
-        tt = ts[sl]
+
+    def ratios(tt: np.ndarray, ss: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         Qt = interpolate_nodes(t_nodes, Q_hat, tt)
         Yt = interpolate_nodes(t_nodes, Y_hat, tt)
         # η = Q^{1/2} s and ξ = K η = Y Q^{-1/2} s (bounded even for a nearly singular Q)
         w, vec = np.linalg.eigh(0.5 * (Qt + np.swapaxes(Qt, -1, -2)))
         w = np.maximum(w, 0.0)
         inv = np.where(w > 1e-14 * w[:, -1:], 1.0 / np.sqrt(np.maximum(w, 1e-300)), 0.0)
-        sv = np.einsum("mji,mj->mi", vec, s[sl])
+        sv = np.einsum("mji,mj->mi", vec, ss)
         eta_h = np.einsum("mij,mj->mi", vec, np.sqrt(w) * sv)
         xi_h = np.einsum("mij,mj->mi", Yt, np.einsum("mij,mj->mi", vec, inv * sv))
         eta = eta_h * scaling.sx
@@ -120,7 +123,49 @@ def estimate_gamma(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
         Bt = interpolate_nodes(t_nodes, B_nodes, tt)
         r = (dynamics(xr + eta, ur + xi, p) - dynamics(xr, ur, p)
              - np.einsum("mij,mj->mi", At, eta) - np.einsum("mij,mj->mi", Bt, xi))
-        g, v = group_ratios(r / scaling.sx, np.hstack([eta_h, xi_h]), mult)
-        np.maximum.at(gam, node_of[sl], g)
+        return group_ratios(r / scaling.sx, np.hstack([eta_h, xi_h]), mult)
+
+    ts = sample_times(t_nodes, samples_per_node, rng).ravel()
+    s = unit_ball_samples(rng, len(ts), n)
+    G = np.empty((len(ts), n_o))
+    vmax = 0.0
+    for a in range(0, len(ts), chunk):
+        sl = slice(a, a + chunk)
+        G[sl], v = ratios(ts[sl], s[sl])
         vmax = max(vmax, float(v.max()))
+    G = G.reshape(N, samples_per_node, n_o)
+    gam = G.max(axis=1)
+    best = np.arange(N)[:, None] * samples_per_node + G.argmax(axis=1)  # (N, n_o) sample index
+    if refine_rounds > 0:
+        gam, vmax = _refine(ratios, gam, vmax, ts[best], s[best], t_nodes, refine_rounds, rng)
     return LipschitzEstimate(gamma=gam, residual_max=vmax, samples=len(ts))
+
+
+def _refine(ratios, gam: np.ndarray, vmax: float, t0: np.ndarray, s0: np.ndarray,
+            t_nodes: np.ndarray, rounds: int, rng: np.random.Generator,
+            candidates: int = 16) -> tuple[np.ndarray, float]:
+    """Local random search of (3.70) from the best samples t0 (N, n_o), s0 (N, n_o, n)."""
+    N, n_o = gam.shape
+    n = s0.shape[-1]
+    h = np.diff(t_nodes)
+    lo = (t_nodes - np.concatenate([[0.0], h / 2]))[:, None]
+    hi = (t_nodes + np.concatenate([h / 2, [0.0]]))[:, None]
+    t_cur, s_cur = t0.copy(), s0 / np.linalg.norm(s0, axis=-1, keepdims=True)
+    step = 0.3
+    for _ in range(rounds):
+        ss = s_cur[:, :, None, :] + step * rng.standard_normal((N, n_o, candidates, n))
+        ss /= np.linalg.norm(ss, axis=-1, keepdims=True)
+        tt = np.clip(t_cur[:, :, None] + step * (hi - lo)[:, :, None]
+                     * rng.standard_normal((N, n_o, candidates)), lo[:, :, None], hi[:, :, None])
+        g, v = ratios(tt.ravel(), ss.reshape(-1, n))
+        g = np.einsum("iojo->ioj", g.reshape(N, n_o, candidates, n_o))  # group o of seed o
+        k = np.argmax(g, axis=-1)
+        g_best = np.take_along_axis(g, k[..., None], -1)[..., 0]
+        up = g_best > gam
+        gam = np.where(up, g_best, gam)
+        t_cur = np.where(up, np.take_along_axis(tt, k[..., None], -1)[..., 0], t_cur)
+        s_cur = np.where(up[..., None], np.take_along_axis(ss, k[..., None, None], 2)[:, :, 0],
+                         s_cur)
+        vmax = max(vmax, float(v.max()))
+        step *= 0.6
+    return gam, vmax

@@ -44,8 +44,12 @@ class FunnelSettings:
         Minimum contraction factor ζ_min of (3.80).
     samples_per_node : int
         N_s of the spatio-temporal sampling (3.72), per node.
+    gamma_refine_rounds : int
+        Rounds of local search on the sampled maxima of (3.70) (0: sampling (3.72) only). On the
+        thesis case 8 rounds raise γ by 15-35 % over 2000 samples per node, more than 4x the
+        samples do, and 16 rounds add < 1 %.
     max_iterations : int
-        i_max of Algorithm 1.
+        i_max of Algorithm 1 (the thesis converged after 3).
     w_q0, w_q : float
         Weights of the balanced objective (3.82).
     lambda_w : float
@@ -79,7 +83,8 @@ class FunnelSettings:
     width: float = 15.0
     zeta_min: float = 0.6
     samples_per_node: int = 100
-    max_iterations: int = 4
+    gamma_refine_rounds: int = 8
+    max_iterations: int = 3
     w_q0: float = 1.0
     w_q: float = 15.0
     lambda_w: float = 0.01
@@ -110,6 +115,7 @@ RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "funnel.width": (0.0, None, True),
     "funnel.zeta_min": (0.0, 1.0, True),
     "funnel.samples_per_node": (1, 1_000_000, False),
+    "funnel.gamma_refine_rounds": (0, 1000, False),
     "funnel.max_iterations": (1, 1000, False),
     "funnel.w_q0": (0.0, None, True),
     "funnel.w_q": (0.0, None, False),

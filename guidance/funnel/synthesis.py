@@ -11,8 +11,9 @@
    Q ⪯ Q_max,i. Q_0 maximises the entry alone, so its LMIs are active along the whole trajectory
    and {Q ⪯ Q_0} leaves no room once γ > 0 (the solver stalls on a nearly infeasible problem).
    Instead, validity is checked directly: after every solve γ is re-sampled on the new funnel
-   with its own gain; if it exceeds the γ used anywhere, the next iteration samples on that
-   funnel (and never uses less than the re-sampled γ), so the returned funnel's γ covers it.
+   with its own gain; where it exceeds the γ used, the next iteration uses the geometric mean of
+   the two (a damped fixed-point step; the last iteration their maximum), and the funnel
+   returned is the latest whose γ covers it.
 4. Robust variant (thesis §4.2.3): one more solve with the invariance condition (3.86), the
    γ of the converged iteration and the scenario's disturbance bounds.
 5. Certificate: every LMI re-assembled and checked (:mod:`guidance.funnel.certificate`), and γ
@@ -93,6 +94,11 @@ class FunnelResult:
     def entry_projection(self) -> np.ndarray:
         """Half-widths sqrt(Q_ii) of the funnel entry ε_Q(t_0), physical units (eq. 4.4)."""
         return np.sqrt(np.diag(self.Q[0]))
+
+
+#: Factor on the damped γ step (see :func:`synthesize_funnel`): the step's fixed point lies 2 %
+#: above the γ re-sampled on its funnel, so it is reached from the valid side.
+GAMMA_STEP_MARGIN = 1.02
 
 
 def fill_ratio(Q: np.ndarray, Q_bound: np.ndarray) -> float:
@@ -222,19 +228,24 @@ def synthesize_funnel(
     # Sampling region (Q_max,1, Y_max,1) = (Q_0, Y_0) as in Algorithm 1.
     Qb, Yb = sol.Q.copy(), sol.Y.copy()
     converged = False
-    last, last_post, valid = sol, None, False
+    last, valid, gamma_next = sol, False, None
+    last_valid = None  # (sol, gamma) of the latest iteration whose γ covers its own funnel
     for it in range(1, s.max_iterations + 1):
-        say(f"funnel: iteration {it}: sampling gamma ({s.samples_per_node} samples x {N} nodes) ...")
         tg = time.perf_counter()
-        # common random numbers: the same times and unit-ball directions every iteration, so
-        # γ on the region and γ on the new funnel differ only through Q and K
-        est = estimate_gamma(ref, Qb, Yb, A, B, scaling, mult, p, s.samples_per_node,
-                             np.random.default_rng([seed, 1]), input_mask=mask)
-        gamma_it = est.gamma if last_post is None else np.maximum(est.gamma, last_post)
+        if gamma_next is None:
+            say(f"funnel: iteration {it}: sampling gamma ({s.samples_per_node} samples x {N} "
+                "nodes) ...")
+            # common random numbers: the same times and unit-ball directions every iteration,
+            # so γ on the region and γ on the new funnel differ only through Q and K
+            est = estimate_gamma(ref, Qb, Yb, A, B, scaling, mult, p, s.samples_per_node,
+                                 np.random.default_rng([seed, 1]), input_mask=mask,
+                                 refine_rounds=s.gamma_refine_rounds)
+            gamma_it, residual = est.gamma, f"|v| max {est.residual_max:.1e}"
+        else:
+            gamma_it, residual = gamma_next, "damped update"
         g_time = time.perf_counter() - tg
         per_group = ", ".join(f"{name} {g:.3g}" for name, g in zip(mult.outputs, gamma_it.max(0)))
-        say(f"funnel: iteration {it}: gamma max {per_group} (|v| max "
-            f"{est.residual_max:.1e}), solving SDP ...")
+        say(f"funnel: iteration {it}: gamma max {per_group} ({residual}), solving SDP ...")
         try:
             sol = sdp.solve(gamma_it, Qmax_h, solver=inner)
         except FunnelSolveFailed as exc:
@@ -247,25 +258,39 @@ def synthesize_funnel(
         last = sol
         # validity: γ re-sampled on the new funnel with its own gain must not exceed γ used
         post = estimate_gamma(ref, sol.Q, sol.Y, A, B, scaling, mult, p, s.samples_per_node,
-                              np.random.default_rng([seed, 1]), input_mask=mask).gamma
-        g_time = time.perf_counter() - tg - sol.solve_time_s
+                              np.random.default_rng([seed, 1]), input_mask=mask,
+                              refine_rounds=s.gamma_refine_rounds).gamma
+        g_time += time.perf_counter() - tg - sol.solve_time_s
         record(it, sol, kappa, gamma, g_time)
-        valid = bool(np.all(post <= gamma))
+        ratio = post / np.maximum(gamma, 1e-300)
+        valid = bool(np.all(ratio <= 1.0))
         say(f"funnel: iteration {it}: gamma on the new funnel / gamma used: max "
-            f"{np.max(post / np.maximum(gamma, 1e-300)):.3f} "
-            f"({'valid' if valid else 'NOT valid'})")
+            f"{ratio.max():.3f}, min {ratio.min():.3f} ({'valid' if valid else 'NOT valid'})")
+        if valid:
+            last_valid = (sol, gamma)
         if valid and kappa >= s.kappa_tol:
             converged = True
             break
         if not valid:
-            # the funnel left the sampled region: sample on the funnel itself next time
-            last_post = post
+            # The funnel left the sampled region. The plain fixed-point step (next γ = γ on
+            # this funnel) oscillates: the funnel size scales about as 1/γ and γ about as the
+            # size. The geometric mean of γ used and γ re-sampled converges in a step or two;
+            # the factor GAMMA_STEP_MARGIN lands the fixed point on the valid side.
+            gamma_next = np.sqrt(gamma * np.maximum(post, 1e-300)) * GAMMA_STEP_MARGIN
+            if it == s.max_iterations - 1:
+                # the last solve: never below the γ used or re-sampled, so that the funnel
+                # returned (smaller where γ grew) is covered by its γ
+                gamma_next = np.maximum(gamma, post) * GAMMA_STEP_MARGIN
             Qb, Yb = sol.Q.copy(), sol.Y.copy()
             continue
-        last_post = None
+        gamma_next = None
         zeta = contraction(kappa, s.zeta_min, s.width)
         say(f"funnel: kappa {kappa:.3f} < {s.kappa_tol}: contracting the region by zeta = {zeta:.3f}")
         Qb, Yb = zeta * Qb, zeta * Yb
+    if not valid and last_valid is not None:
+        say("funnel: the last iteration's gamma does not cover its funnel; returning the latest "
+            "valid iteration")
+        last, gamma = last_valid
 
     final = last
     dist = None
@@ -309,7 +334,8 @@ def synthesize_funnel(
     Q, Y, K = _to_physical(final, scaling, mask)
     tp = time.perf_counter()
     post = estimate_gamma(ref, final.Q, final.Y, A, B, scaling, mult, p, 4 * s.samples_per_node,
-                          np.random.default_rng([seed, 10_000]), input_mask=mask).gamma
+                          np.random.default_rng([seed, 10_000]), input_mask=mask,
+                          refine_rounds=s.gamma_refine_rounds).gamma
     timings["posterior_gamma_s"] = time.perf_counter() - tp
     ratio = np.max(post / np.maximum(gamma, 1e-300)) if np.any(gamma > 0) else float("inf")
     say(f"funnel: a-posteriori gamma on the final funnel ({4 * s.samples_per_node} fresh samples "
