@@ -67,10 +67,8 @@ def test_invariance_by_simulation(small_case, nominal):
     every sample, Table 4.2 constraints hold, and every run lands (thesis Fig. 4.20, §4.5)."""
     scenario, plan, _ = small_case
     c = scenario.constraints
-    # the SCvx reference rides ||v̄|| = v_max; the funnel (thesis box (4.2)) allows component
-    # deviations there, so the speed norm may exceed v_max by the funnel width (being fixed:
-    # planner margins + speed cap in the funnel); the library reports it as a violation
-    speed_ref = np.linalg.norm(plan.x[:, 4:7], axis=1).max()
+    # the funnel keeps ||v|| <= v_max (ellipsoidal speed bound of the SDP), so speed is a
+    # state constraint like the others: never violated
     assert len(nominal.runs) == 6
     for run in nominal.runs:
         assert run.reason == "plan_end"
@@ -79,9 +77,8 @@ def test_invariance_by_simulation(small_case, nominal):
         assert run.invariant and run.max_V <= 1.0, run.max_V
         assert math.isnan(run.t_exit)
         assert run.V[-1] < 0.5 * run.V[0]  # converging to the reference (thesis Fig. 4.20)
-        assert set(run.violated) <= {"speed"} | RATE_CONSTRAINTS, run.violations
-        assert ("speed" in run.violated) == (run.max_speed > c.speed_max + 1e-6)
-        assert run.max_speed <= max(c.speed_max, speed_ref) + 1.0
+        assert set(run.violated) <= RATE_CONSTRAINTS, run.violations
+        assert run.max_speed <= c.speed_max
         assert run.max_tilt_deg <= c.tilt_max_deg
         assert run.landing.success, run.landing
     s = nominal.summary()
