@@ -121,7 +121,7 @@ def constraint_violations(
         dt = np.diff(t_u)
         keep = dt > 1e-9
         fdot = np.diff(f, axis=0)[keep] / dt[keep, None]
-        fz = f[:-1][keep, 2]
+        fz = np.minimum(f[:-1, 2], f[1:, 2])[keep]  # both ends, as the planner imposes (3.17)
     else:
         fdot, fz = np.zeros((0, 3)), np.zeros(0)
     out["throttle_rate"] = (None if c.throttle_rate_max is None

@@ -260,7 +260,8 @@ def test_actuator_limits_are_applied():
     tilted = 5e5 * np.array([math.sin(0.5), 0.0, math.cos(0.5)])
     out = act.update(np.r_[tilted, 0, 0, 0], 0.02)
     assert out[2] == pytest.approx(f_z - 8e4 * 0.02, rel=1e-8)
-    assert out[0] == pytest.approx(rate * f_z * 0.02, rel=1e-8)  # lateral: δ̇_max F_z h
+    # lateral: δ̇_max F_z h with F_z at both ends of the interval (here the smaller, the end)
+    assert out[0] == pytest.approx(rate * out[2] * 0.02, rel=1e-8)
     for _ in range(300):
         out = act.update(np.r_[tilted, 0, 0, 0], 0.02)
     assert math.degrees(math.atan2(out[0], out[2])) == pytest.approx(10.0)  # gimbal cone

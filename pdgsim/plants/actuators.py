@@ -173,7 +173,8 @@ class Actuators:
             step = lim.throttle_rate_max * h * (1.0 + 1e-9)
             delta[2] = min(max(delta[2], -step), step)
         if lim.gimbal_rate_max is not None:
-            f_z = max(self.force[2], self.force[2] + delta[2], 0.0)
+            # F_z at both ends of the interval, as the planner imposes (3.17) (guidance.landing)
+            f_z = max(min(self.force[2], self.force[2] + delta[2]), 0.0)
             step = lim.gimbal_rate_max * f_z * h * (1.0 + 1e-9)
             lateral = math.hypot(delta[0], delta[1])
             if lateral > step:
