@@ -93,7 +93,8 @@ def add_funnel(plan: Plan, scenario: Scenario, verbose: bool = True) -> Plan:
     res = synthesize_for_plan(plan, scenario, verbose)
     if verbose:
         print(f"funnel ({res.variant}): {'converged' if res.converged else 'NOT converged'} "
-              f"after {len(res.iterations) - 1} iterations in {res.time_s:.1f} s; entry "
+              f"after {len(res.iterations) - 1} iterations in {res.time_s:.1f} s, gamma "
+              f"{'covers' if res.gamma_valid else 'does NOT cover'} the funnel; entry "
               f"projections at t0: {format_projection(res.entry_projection())}")
     if not res.certificate.passed:
         print(f"WARNING: funnel certificate FAILED: worst rescaled LMI eigenvalue "

@@ -189,12 +189,19 @@ def test_structured_sdp_passes_certificate_and_single_is_the_thesis_lmi(multipli
     cert = check_certificate(lmi_matrices(t, sol, gamma, A, B, R, Qb, mult, 0.05))
     assert cert.passed, (cert.worst_margin, cert.worst_constraint)
     assert any(k.startswith("coupling") for k in cert.margins)
+    # a negative multiplier (λ < 0 in the S-procedure) is caught, though it eases both checks
+    bad_nu = sol.nu.copy()
+    bad_nu[1, -1] = -abs(bad_nu[1, -1])
+    bad = check_certificate(lmi_matrices(t, dataclasses.replace(sol, nu=bad_nu), gamma, A, B, R,
+                                         Qb, mult, 0.05))
+    assert not bad.passed and bad.worst_constraint.startswith(("nu", "coupling"))
     if multipliers == "single":
         # τ ≤ ν (ρ = 1) makes the structured LMI imply the thesis form (3.75) at every node
         for M in _thesis_form_lmis(t, sol, gamma[:, 0], A, B, ch, 0.05):
             assert np.linalg.eigvalsh(M)[-1] <= 1e-7 * np.abs(M).max()
     else:
-        # the channel structure contains the single one (ν_o equal): never a smaller entry
+        # neither structure contains the other (the weights of E Eᵀ and Gᵀ G differ); on this
+        # problem with equal γ the channel structure gives the larger entry
         single = FunnelSDP(t, A, B, R, single_multiplier(ch), 0.05).solve(gamma[:, :1], Qb)
         assert np.linalg.slogdet(sol.Q[0])[1] >= np.linalg.slogdet(single.Q[0])[1] - 1e-6
 

@@ -99,26 +99,18 @@ def test_cli_plan_funnel_writes_fields_and_prints_iteration_table(tmp_path, caps
 def test_local_search_of_the_outer_problem_raises_the_sampled_gamma(small_case):
     """(3.70) by sampling (3.72) under-estimates γ; the local search from the best samples only
     raises it, and finds more than sampling alone at these sample counts."""
-    from guidance.dynamics import jacobians
-    from guidance.funnel.feasible import feasible_ellipsoids
     from guidance.funnel.lipschitz import estimate_gamma
-    from guidance.funnel.multipliers import make_multipliers
-    from guidance.funnel.reference import dense_reference
-    from guidance.funnel.scaling import Scaling, scaling_from_bounds
+    from guidance.funnel.synthesis import funnel_problem
     from guidance.params import model_params
     from pdgsim.funnelplan import funnel_settings
 
     scenario, plan, _ = small_case
-    s = funnel_settings(scenario)
+    fp = funnel_problem(plan.t, plan.x, plan.u, scenario.vehicle, scenario.environment,
+                        scenario.constraints, funnel_settings(scenario))
+    sc, mask, mult = fp.scaling, fp.mask, fp.mult
     p = model_params(scenario.vehicle, scenario.environment)
-    q_max, r_max = feasible_ellipsoids(plan.x, plan.u, scenario.vehicle, scenario.constraints, s)
-    mask = np.diag(r_max[0]) > 0
-    sc = scaling_from_bounds(q_max, r_max)
-    sc = Scaling(sx=sc.sx, su=np.where(sc.su > 0, sc.su, 1.0))
-    A, B = jacobians(plan.x, plan.u, p)
-    ref = dense_reference(plan.t, plan.x, plan.u, p)
-    mult = make_multipliers(s.multipliers).restricted(mask)
-    args = (ref, sc.q_to_scaled(plan.Q), sc.y_to_scaled(plan.Y)[:, mask], A, B, sc, mult, p, 200)
+    args = (fp.ref, sc.q_to_scaled(plan.Q), sc.y_to_scaled(plan.Y)[:, mask], fp.A, fp.B, sc,
+            mult, p, 200)
     plain = estimate_gamma(*args, np.random.default_rng([0, 3]), input_mask=mask)
     refined = estimate_gamma(*args, np.random.default_rng([0, 3]), input_mask=mask,
                              refine_rounds=8)

@@ -8,10 +8,12 @@ the constraint is λ_min(S)/||S||₂. The funnel passes when the worst margin is
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from guidance.dynamics import V
 from guidance.funnel.lmi import SDPSolution
 from guidance.funnel.multipliers import Multipliers, gamma_scales
 
@@ -52,7 +54,8 @@ def lmi_matrices(t, sol: SDPSolution, gamma, A, B, R_max, q_bound, mult: Multipl
     The invariance LMIs (3.77) with the multiplier structure of :mod:`guidance.funnel.lmi`, and
     for every interval and input group the coupling 1 - τ_g Σ_o ρ_og²/ν_o ≥ 0 (a 1×1 matrix):
     together they imply F - Q̇ + Σ_o ν_o E_o E_oᵀ + Σ_g c_g G_gᵀ G_g ⪯ 0 with
-    c_g = Σ_o γ_o²/ν_o, the S-procedure condition of (3.53) with one multiplier per output group.
+    c_g = Σ_{o∋g} γ_o²/ν_o, the S-procedure condition of (3.53) with one multiplier per output
+    group; and every ν_o ≥ 0 (``nu{o}@int{j}``: min(ν_o, 0), a 1×1 matrix).
 
     Parameters
     ----------
@@ -106,11 +109,13 @@ def lmi_matrices(t, sol: SDPSolution, gamma, A, B, R_max, q_bound, mult: Multipl
             Lm[:n, n:] = g.T
             Lm[n:, n:] = -f * T
             out[name] = -Lm
+        for o in range(len(E)):  # multipliers are nonnegative (the S-procedure's λ ≥ 0)
+            out[f"nu{o}@int{j}"] = np.array([[min(sol.nu[j, o], 0.0)]])
         for g_ in range(len(mult.L) if mult is not None else 0):
-            with np.errstate(divide="ignore"):
-                c_g = sum(rho[j, k] ** 2 / sol.nu[j, o] if rho[j, k] > 0 else 0.0
-                          for k, (o, gg) in enumerate(pairs) if gg == g_)
-            out[f"coupling{g_}@int{j}"] = np.array([[1.0 - sol.tau[j, g_] * c_g]])
+            c_g = sum(rho[j, k] ** 2 / sol.nu[j, o] if sol.nu[j, o] > 0 else math.inf
+                      for k, (o, gg) in enumerate(pairs) if gg == g_ and rho[j, k] > 0)
+            out[f"coupling{g_}@int{j}"] = np.array([[1.0 - sol.tau[j, g_] * c_g
+                                                     if c_g < math.inf else -math.inf]])
     for i in range(N):
         out[f"Qbound{i}"] = q_bound[i] - Q[i]
         m = Y.shape[1]
@@ -122,7 +127,7 @@ def lmi_matrices(t, sol: SDPSolution, gamma, A, B, R_max, q_bound, mult: Multipl
         out[f"input{i}"] = S
         out[f"Qpos{i}"] = Q[i]
         if speed_bound is not None:
-            out[f"speed{i}"] = speed_bound[i] - Q[i][4:7, 4:7]
+            out[f"speed{i}"] = speed_bound[i] - Q[i][V, V]
     return out
 
 

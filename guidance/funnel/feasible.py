@@ -162,7 +162,10 @@ def feasible_ellipsoids(x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
 
 
 def speed_bounds(v_ref: np.ndarray, speed_max: float | None) -> np.ndarray | None:
-    """S_i (N, 3, 3) with Q_vv,i ⪯ S_i ⟹ every velocity of the funnel keeps ||v|| ≤ v_max (3.12).
+    """S_i (N, 3, 3) with Q_vv,i ⪯ S_i ⟹ the velocities of ε_Q at node i keep ||v|| ≤ v_max.
+
+    The bound holds at the nodes; between them Q(t) is interpolated and v̄(t) is not linear, so
+    there it is not implied (the flights of ``tools/funnel_study.py`` check the speed).
 
     The ellipsoid v̄ ⊕ ε(Q_vv) lies in the ball ||v|| ≤ R iff dᵀ Q_vv d ≤ (R - v̄ᵀd)² for every
     unit d. With ĉ = v̄/||v̄||, x = ĉᵀd and the room ρ = R - ||v̄||, the quadratic form

@@ -14,8 +14,9 @@ smallest p with E p = r is the minimum-norm solution E⁺ r. For w_vc larger tha
 
 exact (v = 0) whenever r ∈ range(E), as for the nine channels of §4.2.1 (position rows are
 linear). With a block-diagonal multiplier (:mod:`guidance.funnel.multipliers`) the same closed
-form holds per output group o: Γ*_o = ||E_o⁺ r|| / ||q_o||. The outer problem (3.70) is replaced by the sample maximum (3.72) over N_s samples per
-node, drawn at times around the node and on/inside the ellipsoid, everything in scaled units.
+form holds per output group o: Γ*_o = ||E_o⁺ r|| / ||q_o||. The outer problem (3.70) is
+replaced by the sample maximum (3.72) over N_s samples per node, drawn at times around the
+node and on/inside the ellipsoid, everything in scaled units, and refined by a local search.
 """
 
 from __future__ import annotations

@@ -45,6 +45,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
+from guidance.dynamics import V
 from guidance.funnel.multipliers import Multipliers, gamma_scales
 
 
@@ -208,6 +209,9 @@ class FunnelSDP:
         self.m_u = mu = B.shape[-1]
         self.objective = objective
         self.margin = margin
+        #: relative margin δ = 1000 ε of the (often active) bounds Q ⪯ (1 - δ) Q_bound, Q_vv ⪯
+        #: (1 - δ) S and Σ s ≤ (1 - δ) τ: keeps their certificate clear of solver residuals
+        self.bound_scale = 1.0 - 1000.0 * margin
         self.mult = mult
         self.with_channels = with_channels = mult is not None
         if with_channels:
@@ -365,10 +369,9 @@ class FunnelSDP:
         # ---- speed: Q̂_vv,i ⪯ (1 - δ) Ŝ_i (feasible.speed_bounds), s = svec(Ŝ - Q̂_vv)
         n_speed = 0 if speed_bound is None else N
         if speed_bound is not None:
-            vs = slice(4, 7)
-            QBv = QB[:, vs, vs]
+            QBv = QB[:, V, V]
             for i in range(N):
-                st = bs.block(6, svec((1.0 - 1000.0 * margin) * speed_bound[i]))
+                st = bs.block(6, svec(self.bound_scale * speed_bound[i]))
                 bs.terms(st + np.arange(6)[None, :], self.q_idx[i][:, None], svec(QBv))
         # ---- log det Q_1: [Q1 Z; Zᵀ diag Z] ⪰ 0
         s2 = 2 * n
@@ -414,7 +417,7 @@ class FunnelSDP:
             gb.terms(st + 1, tv_, -2.0)
             self.rho_rows = st + 1  # (J, n_p): row scaled by ρ_og,j
             lin = bs.block(J * n_g, np.zeros(J * n_g)) + np.arange(J * n_g).reshape(J, n_g)
-            bs.terms(lin, self.tau_idx, -(1.0 - 1000.0 * margin))
+            bs.terms(lin, self.tau_idx, -self.bound_scale)
             bs.terms(lin[:, pg], self.s_idx, 1.0)
         self.n_lin = J * n_g if n_soc else 0
         self.n_soc = n_soc
@@ -479,7 +482,7 @@ class FunnelSDP:
         st = self.qbound_start
         # Q ⪯ (1 - δ) Q_bound: the relative margin δ = 1000 ε keeps the certificate of this
         # (often active) bound clear of the solver's residuals
-        b[st: st + self.N * self.Tq] = svec((1.0 - 1000.0 * self.margin) * q_bound).ravel()
+        b[st: st + self.N * self.Tq] = svec(self.bound_scale * q_bound).ravel()
         return A, b
 
     @property
@@ -490,7 +493,7 @@ class FunnelSDP:
 
     def solve(self, gamma: np.ndarray, q_bound: np.ndarray, solver: str = "clarabel",
               tol: float = 1e-8, max_iter: int = 200, verbose: bool = False) -> SDPSolution:
-        """Solve for (Q̂, Ŷ, ν) with the given γ and bounds.
+        """Solve for (Q̂, Ŷ, ν, τ, s) with the given γ (N, n_o) and bounds.
 
         Raises
         ------
@@ -503,7 +506,7 @@ class FunnelSDP:
         P = sp.csc_matrix((self.nvar, self.nvar))
         t0 = time.perf_counter()
         if solver == "clarabel":
-            sol = None
+            sol, status = None, ""
             for name, opts in self.clarabel_attempts:
                 if sol is not None and self.on_retry is not None:
                     self.on_retry(f"{status} after {sol.iterations} its; retrying {name}")

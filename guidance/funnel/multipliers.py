@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidance.dynamics import NU, NX, F, M, TH, V, W
+from guidance.dynamics import NU, NX, TH, F, M, V, W
 from guidance.funnel.channels import ChannelMatrices, channel_matrices
 
 #: Accepted values of ``FunnelSettings.multipliers``.

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from guidance.funnel.multipliers import MULTIPLIER_KINDS
+
 Vec3 = tuple[float, float, float]
 
 #: Accepted values of :attr:`FunnelSettings.variant`.
@@ -16,7 +18,7 @@ VARIANTS = ("original", "balanced", "robust")
 #: Accepted values of :attr:`FunnelSettings.inner_solver`.
 SOLVERS = ("clarabel", "scs")
 #: Accepted values of :attr:`FunnelSettings.multipliers` (:mod:`guidance.funnel.multipliers`).
-MULTIPLIERS = ("channels", "single")
+MULTIPLIERS = MULTIPLIER_KINDS
 
 
 @dataclass(frozen=True)

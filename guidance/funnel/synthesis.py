@@ -29,13 +29,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from guidance.dynamics import jacobians
+from guidance.dynamics import V, jacobians
 from guidance.funnel.certificate import Certificate, check_certificate, lmi_matrices
 from guidance.funnel.feasible import feasible_ellipsoids, speed_bounds
 from guidance.funnel.lipschitz import estimate_gamma
 from guidance.funnel.lmi import FunnelInfeasible, FunnelSDP, FunnelSolveFailed, SDPSolution
-from guidance.funnel.multipliers import make_multipliers
-from guidance.funnel.reference import dense_reference
+from guidance.funnel.multipliers import Multipliers, make_multipliers
+from guidance.funnel.reference import DenseReference, dense_reference
 from guidance.funnel.scaling import Scaling, scaling_from_bounds
 from guidance.funnel.settings import FunnelSettings
 from guidance.params import Constraints, Environment, Vehicle, model_params
@@ -70,8 +70,9 @@ class FunnelResult:
     alpha : decay rate;  gamma : (N, n_o) Lipschitz constants used in the final solve, per
     node and output group of the multiplier structure (``multipliers``: their names)
     Q_max, R_max : feasible ellipsoids (3.59), (3.62)
-    iterations : table rows;  converged : κ ≥ κ_tol reached
-    certificate : LMI check of the final solve;  gamma_posterior : (N,) γ re-estimated on the
+    iterations : table rows;  converged : κ ≥ κ_tol reached with a valid γ
+    gamma_valid : γ re-sampled on the returned funnel (same samples) does not exceed the γ used
+    certificate : LMI check of the final solve;  gamma_posterior : (N, n_o) γ re-estimated on the
     final funnel with its K;  time_s : wall time of the whole synthesis
     """
 
@@ -84,6 +85,7 @@ class FunnelResult:
     R_max: np.ndarray
     iterations: list[FunnelIteration]
     converged: bool
+    gamma_valid: bool
     certificate: Certificate
     gamma_posterior: np.ndarray
     time_s: float
@@ -96,8 +98,9 @@ class FunnelResult:
         return np.sqrt(np.diag(self.Q[0]))
 
 
-#: Factor on the damped γ step (see :func:`synthesize_funnel`): the step's fixed point lies 2 %
-#: above the γ re-sampled on its funnel, so it is reached from the valid side.
+#: Factor on the damped γ step (see :func:`synthesize_funnel`): the fixed point of
+#: γ' = 1.02 √(γ γ_post) lies 1.02² - 1 ≈ 4 % above the γ re-sampled on its funnel, so it is
+#: reached from the valid side.
 GAMMA_STEP_MARGIN = 1.02
 
 
@@ -134,6 +137,56 @@ def _to_physical(sol: SDPSolution, scaling: Scaling, mask: np.ndarray):
     Y[:, mask] = sol.Y * scaling.su[mask][:, None] * scaling.sx[None, :]
     K = np.linalg.solve(Q, np.swapaxes(Y, -1, -2)).swapaxes(-1, -2)  # Y Q⁻¹ (Q symmetric)
     return Q, Y, K
+
+
+@dataclass(frozen=True)
+class FunnelProblem:
+    """The data of the funnel SDP for one reference (step 1 of Algorithm 1).
+
+    Attributes
+    ----------
+    q_max, r_max : feasible ellipsoids (3.59), (3.62), physical units
+    mask : (6,) inputs with a range (torque of a vehicle without RCS has none)
+    scaling : state/input scaling;  A, B : physical node Jacobians
+    Ah, Bh, Rh, Qmax_h : scaled Jacobians (active inputs), input and state bounds
+    v_bound : (N, 3, 3) scaled speed bound or None;  mult : multipliers on the active inputs
+    ref : dense reference (for the Lipschitz sampling)
+    """
+
+    q_max: np.ndarray
+    r_max: np.ndarray
+    mask: np.ndarray
+    scaling: Scaling
+    A: np.ndarray
+    B: np.ndarray
+    Ah: np.ndarray
+    Bh: np.ndarray
+    Rh: np.ndarray
+    Qmax_h: np.ndarray
+    v_bound: np.ndarray | None
+    mult: Multipliers
+    ref: DenseReference
+
+
+def funnel_problem(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
+                   environment: Environment, constraints: Constraints,
+                   settings: FunnelSettings) -> FunnelProblem:
+    """Feasible sets, scaling, Jacobians, speed bound and multipliers of a reference."""
+    p = model_params(vehicle, environment)
+    q_max, r_max = feasible_ellipsoids(x_ref, u_ref, vehicle, constraints, settings)
+    mask = np.diag(r_max[0]) > 0
+    scaling = scaling_from_bounds(q_max, r_max)
+    scaling = Scaling(sx=scaling.sx, su=np.where(scaling.su > 0, scaling.su, 1.0))
+    A, B = jacobians(x_ref, u_ref, p)
+    v_bound = speed_bounds(x_ref[:, V], constraints.speed_max)
+    if v_bound is not None:
+        v_bound = v_bound / scaling.sx[V, None] / scaling.sx[None, V]
+    return FunnelProblem(
+        q_max=q_max, r_max=r_max, mask=mask, scaling=scaling, A=A, B=B,
+        Ah=scaling.a_to_scaled(A), Bh=scaling.b_to_scaled(B)[:, :, mask],
+        Rh=scaling.r_to_scaled(r_max)[:, mask][:, :, mask], Qmax_h=scaling.q_to_scaled(q_max),
+        v_bound=v_bound, mult=make_multipliers(settings.multipliers).restricted(mask),
+        ref=dense_reference(t, x_ref, u_ref, p))
 
 
 def synthesize_funnel(
@@ -177,20 +230,10 @@ def synthesize_funnel(
     if s.variant not in ("original", "balanced", "robust"):
         raise ValueError(f"unknown funnel variant {s.variant!r}")
 
-    q_max, r_max = feasible_ellipsoids(x_ref, u_ref, vehicle, constraints, s)
-    mask = np.diag(r_max[0]) > 0
-    scaling = scaling_from_bounds(q_max, r_max)
-    scaling = Scaling(sx=scaling.sx, su=np.where(scaling.su > 0, scaling.su, 1.0))
-    A, B = jacobians(x_ref, u_ref, p)
-    Ah = scaling.a_to_scaled(A)
-    Bh = scaling.b_to_scaled(B)[:, :, mask]
-    Rh = scaling.r_to_scaled(r_max)[:, mask][:, :, mask]
-    Qmax_h = scaling.q_to_scaled(q_max)
-    v_bound = speed_bounds(x_ref[:, 4:7], constraints.speed_max)
-    if v_bound is not None:
-        v_bound = v_bound / scaling.sx[4:7, None] / scaling.sx[None, 4:7]
-    mult = make_multipliers(s.multipliers).restricted(mask)
-    ref = dense_reference(t, x_ref, u_ref, p)
+    fp = funnel_problem(t, x_ref, u_ref, vehicle, environment, constraints, s)
+    q_max, r_max, mask, scaling, A, B = fp.q_max, fp.r_max, fp.mask, fp.scaling, fp.A, fp.B
+    Ah, Bh, Rh, Qmax_h, v_bound, mult, ref = (fp.Ah, fp.Bh, fp.Rh, fp.Qmax_h, fp.v_bound,
+                                              fp.mult, fp.ref)
     timings["setup_s"] = time.perf_counter() - t_start
 
     objective = "balanced" if s.variant == "balanced" else "original"
@@ -260,7 +303,7 @@ def synthesize_funnel(
         post = estimate_gamma(ref, sol.Q, sol.Y, A, B, scaling, mult, p, s.samples_per_node,
                               np.random.default_rng([seed, 1]), input_mask=mask,
                               refine_rounds=s.gamma_refine_rounds).gamma
-        g_time += time.perf_counter() - tg - sol.solve_time_s
+        g_time = time.perf_counter() - tg - sol.solve_time_s
         record(it, sol, kappa, gamma, g_time)
         ratio = post / np.maximum(gamma, 1e-300)
         valid = bool(np.all(ratio <= 1.0))
@@ -275,7 +318,9 @@ def synthesize_funnel(
             # The funnel left the sampled region. The plain fixed-point step (next γ = γ on
             # this funnel) oscillates: the funnel size scales about as 1/γ and γ about as the
             # size. The geometric mean of γ used and γ re-sampled converges in a step or two;
-            # the factor GAMMA_STEP_MARGIN lands the fixed point on the valid side.
+            # GAMMA_STEP_MARGIN lands the fixed point on the valid side. After such a step Qb
+            # is the previous funnel, so κ compares two successive funnels (≈ 1): converged
+            # then means valid.
             gamma_next = np.sqrt(gamma * np.maximum(post, 1e-300)) * GAMMA_STEP_MARGIN
             if it == s.max_iterations - 1:
                 # the last solve: never below the γ used or re-sampled, so that the funnel
@@ -290,7 +335,10 @@ def synthesize_funnel(
     if not valid and last_valid is not None:
         say("funnel: the last iteration's gamma does not cover its funnel; returning the latest "
             "valid iteration")
-        last, gamma = last_valid
+        last, gamma, valid = *last_valid, True
+    elif not valid:
+        say("funnel: WARNING: no iteration's gamma covers its own funnel (re-sampled gamma above "
+            "the gamma used); the LMIs hold for the gamma used, the invariance is not shown")
 
     final = last
     dist = None
@@ -342,7 +390,7 @@ def synthesize_funnel(
         f"per node) / gamma used: max {ratio:.3f}")
     return FunnelResult(
         Q=Q, Y=Y, K=K, alpha=s.alpha, gamma=gamma, Q_max=q_max, R_max=r_max, iterations=rows,
-        converged=converged, certificate=cert, gamma_posterior=post,
+        converged=converged, gamma_valid=valid, certificate=cert, gamma_posterior=post,
         time_s=time.perf_counter() - t_start, variant=s.variant, multipliers=mult.outputs,
         timings=timings)
 
@@ -367,7 +415,7 @@ def _shrink_into_bounds(sol: SDPSolution, q_max: np.ndarray, r_max: np.ndarray,
     if v_bound is not None:
         for Q, S in zip(sol.Q, v_bound):
             Li = np.linalg.inv(np.linalg.cholesky(S))
-            c = min(c, 1.0 / np.linalg.eigvalsh(Li @ Q[4:7, 4:7] @ Li.T)[-1])
+            c = min(c, 1.0 / np.linalg.eigvalsh(Li @ Q[V, V] @ Li.T)[-1])
     if c >= 1.0:
         return sol
     c *= 1.0 - 1e-9
