@@ -363,8 +363,8 @@ def synthesize_funnel(
             raise FunnelInfeasible(
                 "robust funnel (3.86) not found for disturbance bounds "
                 f"{np.unique(disturbance_bounds[disturbance_bounds > 0]).tolist()} with "
-                f"lambda_w = {s.lambda_w}: the solver stopped without a feasible point ({exc}), "
-                "as the thesis found at these bounds") from None
+                f"lambda_w = {s.lambda_w}: the solver stopped without a feasible point ({exc}); "
+                "the thesis found (3.86) infeasible at its bounds 0.1 / 0.01") from None
         record(len(rows), final, fill_ratio(final.Q[0], Qb[0]), gamma, 0.0)
     elif final.solver != "clarabel":
         say("funnel: final accurate solve (clarabel) ...")
