@@ -55,7 +55,7 @@ def lmi_matrices(t, sol: SDPSolution, gamma, A, B, R_max, q_bound, mult: Multipl
     for every interval and input group the coupling 1 - τ_g Σ_o ρ_og²/ν_o ≥ 0 (a 1×1 matrix):
     together they imply F - Q̇ + Σ_o ν_o E_o E_oᵀ + Σ_g c_g G_gᵀ G_g ⪯ 0 with
     c_g = Σ_{o∋g} γ_o²/ν_o, the S-procedure condition of (3.53) with one multiplier per output
-    group; and every ν_o ≥ 0 (``nu{o}@int{j}``: min(ν_o, 0), a 1×1 matrix).
+    group; and every ν_o ≥ 0 (``nu{o}@int{j}``: 1 if ν_o ≥ 0, else ν_o, a 1×1 matrix).
 
     Parameters
     ----------
@@ -110,7 +110,7 @@ def lmi_matrices(t, sol: SDPSolution, gamma, A, B, R_max, q_bound, mult: Multipl
             Lm[n:, n:] = -f * T
             out[name] = -Lm
         for o in range(len(E)):  # multipliers are nonnegative (the S-procedure's λ ≥ 0)
-            out[f"nu{o}@int{j}"] = np.array([[min(sol.nu[j, o], 0.0)]])
+            out[f"nu{o}@int{j}"] = np.array([[1.0 if sol.nu[j, o] >= 0.0 else sol.nu[j, o]]])
         for g_ in range(len(mult.L) if mult is not None else 0):
             c_g = sum(rho[j, k] ** 2 / sol.nu[j, o] if sol.nu[j, o] > 0 else math.inf
                       for k, (o, gg) in enumerate(pairs) if gg == g_ and rho[j, k] > 0)

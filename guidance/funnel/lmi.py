@@ -446,6 +446,7 @@ class FunnelSDP:
             [n] * (N - 1) if self.lam_idx is not None else [])
         self.Tq = Tq
         self.direct_method = "faer"
+        self.max_threads = 1
         self.chordal = False
         self.on_retry = None
         # Clarabel settings tried in turn on NumericalError / InsufficientProgress
@@ -516,6 +517,9 @@ class FunnelSDP:
                 st.max_iter = max_iter
                 st.direct_solve_method = opts.get("direct_solve_method", self.direct_method)
                 st.chordal_decomposition_enable = self.chordal
+                # one thread: measured on the N = 30 thesis SDP (2 cores), 55 s with 1 thread
+                # against 82 s with 2 and about 80 s with Clarabel's automatic choice
+                st.max_threads = self.max_threads
                 st.static_regularization_constant = opts["static_regularization_constant"]
                 if "equilibrate_max_iter" in opts:
                     st.equilibrate_max_iter = opts["equilibrate_max_iter"]
