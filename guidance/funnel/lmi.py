@@ -493,8 +493,12 @@ class FunnelSDP:
                 "lmi_size": self.s}
 
     def solve(self, gamma: np.ndarray, q_bound: np.ndarray, solver: str = "clarabel",
-              tol: float = 1e-8, max_iter: int = 200, verbose: bool = False) -> SDPSolution:
+              tol: float = 1e-8, max_iter: int = 200, verbose: bool = False,
+              attempts: tuple | None = None) -> SDPSolution:
         """Solve for (Q̂, Ŷ, ν, τ, s) with the given γ (N, n_o) and bounds.
+
+        ``attempts`` replaces the sequence of Clarabel settings tried in turn on a numerical
+        failure (default :attr:`clarabel_attempts`), e.g. to re-solve with one other setting.
 
         Raises
         ------
@@ -508,7 +512,7 @@ class FunnelSDP:
         t0 = time.perf_counter()
         if solver == "clarabel":
             sol, status = None, ""
-            for name, opts in self.clarabel_attempts:
+            for name, opts in (self.clarabel_attempts if attempts is None else attempts):
                 if sol is not None and self.on_retry is not None:
                     self.on_retry(f"{status} after {sol.iterations} its; retrying {name}")
                 st = clarabel.DefaultSettings()

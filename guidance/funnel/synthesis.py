@@ -341,6 +341,7 @@ def synthesize_funnel(
             "the gamma used); the LMIs hold for the gamma used, the invariance is not shown")
 
     final = last
+    final_sdp = sdp
     dist = None
     if s.variant == "robust":
         if disturbance_bounds is None:
@@ -352,6 +353,7 @@ def synthesize_funnel(
                          disturbance=dist, lambda_w=s.lambda_w, margin=s.lmi_margin,
                          speed_bound=v_bound)
         timings["build_robust_s"] = time.perf_counter() - tb
+        final_sdp = rsdp
         try:
             final = rsdp.solve(gamma, Qmax_h, solver="clarabel")
         except FunnelInfeasible as exc:
@@ -371,14 +373,34 @@ def synthesize_funnel(
         final = sdp.solve(gamma, Qmax_h, solver="clarabel")
         record(len(rows), final, fill_ratio(final.Q[0], Qb[0]), gamma, 0.0)
 
-    final = _shrink_into_bounds(final, Qmax_h, Rh, v_bound, say)
     tc = time.perf_counter()
-    mats = lmi_matrices(t, final, gamma, Ah, Bh, Rh, Qmax_h, mult, s.alpha,
-                        disturbance=dist, lambda_w=s.lambda_w, speed_bound=v_bound)
-    cert = check_certificate(mats, s.certificate_tol)
+
+    def certify(sol: SDPSolution) -> tuple[SDPSolution, Certificate]:
+        sol = _shrink_into_bounds(sol, Qmax_h, Rh, v_bound, say)
+        mats = lmi_matrices(t, sol, gamma, Ah, Bh, Rh, Qmax_h, mult, s.alpha,
+                            disturbance=dist, lambda_w=s.lambda_w, speed_bound=v_bound)
+        return sol, check_certificate(mats, s.certificate_tol)
+
+    final, cert = certify(final)
+    # An interior-point point that stops at reduced accuracy ("AlmostSolved", seen on short
+    # references) can miss the certificate by its residual: solve again with the solver's
+    # other settings and keep the first point that passes.
+    for attempt in final_sdp.clarabel_attempts[1:]:
+        if cert.passed:
+            break
+        say(f"funnel: certificate missed by {cert.worst_margin:.2e} ({cert.worst_constraint}); "
+            f"solving the final SDP again with clarabel settings {attempt[0]!r} ...")
+        try:
+            retry, retry_cert = certify(final_sdp.solve(gamma, Qmax_h, attempts=(attempt,)))
+        except (FunnelSolveFailed, FunnelInfeasible) as exc:
+            say(f"funnel: {exc}")
+            continue
+        if retry_cert.passed or retry_cert.worst_margin > cert.worst_margin:
+            final, cert = retry, retry_cert
     timings["certificate_s"] = time.perf_counter() - tc
     say(f"funnel: certificate {'PASSED' if cert.passed else 'FAILED'}: worst rescaled eigenvalue "
-        f"margin {cert.worst_margin:.3e} ({cert.worst_constraint}) over {len(mats)} matrices")
+        f"margin {cert.worst_margin:.3e} ({cert.worst_constraint}) over {len(cert.margins)} "
+        "matrices")
     Q, Y, K = _to_physical(final, scaling, mask)
     tp = time.perf_counter()
     post = estimate_gamma(ref, final.Q, final.Y, A, B, scaling, mult, p, 4 * s.samples_per_node,
