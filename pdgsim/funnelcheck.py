@@ -39,7 +39,7 @@ from guidance.params import model_params
 from pdgsim.controllers import make_controller
 from pdgsim.controllers.base import Controller, ControlUpdate
 from pdgsim.errors import BadInput
-from pdgsim.metrics import LandingCheck, constraint_violations, landing_check
+from pdgsim.metrics import LandingCheck, constraint_violations, flight_controls, landing_check
 from pdgsim.planfile import Plan
 from pdgsim.plants import make_plant
 from pdgsim.plants.base import Plant
@@ -259,11 +259,8 @@ def _judge(index: int, x0: np.ndarray, scenario: Scenario, plan: Plan, law: Funn
     u = np.array(plant.u).reshape(-1, NU)
     t_u = np.array(ctrl.t[: len(u)])
     hold_end = np.append(t[1: len(u) + 1], np.inf)[: len(u)]
-    # as pdgsim.metrics.run_metrics: the hold in which the engine cut at touchdown is no thrust
-    # or rate violation
-    cuts = [float(e["t"]) for e in result.events if e.get("event") == "engine_cut"]
-    t_cut = min(cuts) if cuts else math.inf
-    flight = (hold_end <= t[i] + 1e-6) & (hold_end < t_cut - 1e-9)
+    flight = flight_controls(hold_end, t[i],
+                             [e for e in result.events if e.get("event") == "engine_cut"])
     violations = constraint_violations(t[: i + 1], x[: i + 1], t_u[flight], u[flight],
                                        scenario.constraints, scenario.vehicle)
     check = landing_check(x[i], np.asarray(scenario.target.position),

@@ -70,6 +70,25 @@ def landing_check(x: np.ndarray, r_goal: np.ndarray, v_goal: np.ndarray) -> Land
                         tuple(om.tolist()), *ok)
 
 
+def flight_controls(hold_end: np.ndarray, t_criterion: float,
+                    engine_cuts: list[dict[str, Any]]) -> np.ndarray:
+    """Which controls count for the flight: their hold [t_k, t_k+1) ends by the criterion time
+    and before any engine cut (the hold in which the engine cut at touchdown is no thrust or
+    rate violation).
+
+    Parameters
+    ----------
+    hold_end : (K,) end of each control's hold, s;  t_criterion : criterion time, s
+    engine_cuts : ``engine_cut`` events (dicts with ``"t"``)
+
+    Returns
+    -------
+    (K,) bool
+    """
+    t_cut = min((float(e["t"]) for e in engine_cuts), default=np.inf)
+    return (hold_end <= t_criterion + 1e-6) & (hold_end < t_cut - 1e-9)
+
+
 def constraint_violations(
     t: np.ndarray, x: np.ndarray, t_u: np.ndarray, u: np.ndarray,
     constraints: Constraints, vehicle: Vehicle,
@@ -205,12 +224,7 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
     check = landing_check(x_c, np.asarray(scenario.target.position),
                           np.asarray(scenario.target.velocity))
     ends = log.events("end")
-    # a control counts for the flight if its hold [t_k, t_k+1) ends by the criterion time and
-    # before any engine cut: the hold in which the engine cut at touchdown is no thrust violation
-    hold_end = np.append(t_u[1:], np.inf)
-    cuts = [e["t"] for e in log.events("engine_cut")]
-    t_cut = float(min(cuts)) if cuts else np.inf
-    flight = (hold_end <= t[i] + 1e-6) & (hold_end < t_cut - 1e-9)
+    flight = flight_controls(np.append(t_u[1:], np.inf), t[i], log.events("engine_cut"))
     metrics: dict[str, Any] = {
         "file": log.path,
         "complete": log.complete,

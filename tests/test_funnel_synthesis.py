@@ -101,16 +101,14 @@ def test_local_search_of_the_outer_problem_raises_the_sampled_gamma(small_case):
     raises it, and finds more than sampling alone at these sample counts."""
     from guidance.funnel.lipschitz import estimate_gamma
     from guidance.funnel.synthesis import funnel_problem
-    from guidance.params import model_params
     from pdgsim.funnelplan import funnel_settings
 
     scenario, plan, _ = small_case
     fp = funnel_problem(plan.t, plan.x, plan.u, scenario.vehicle, scenario.environment,
                         scenario.constraints, funnel_settings(scenario))
     sc, mask, mult = fp.scaling, fp.mask, fp.mult
-    p = model_params(scenario.vehicle, scenario.environment)
     args = (fp.ref, sc.q_to_scaled(plan.Q), sc.y_to_scaled(plan.Y)[:, mask], fp.A, fp.B, sc,
-            mult, p, 200)
+            mult, fp.p, 200)
     plain = estimate_gamma(*args, np.random.default_rng([0, 3]), input_mask=mask)
     refined = estimate_gamma(*args, np.random.default_rng([0, 3]), input_mask=mask,
                              refine_rounds=8)

@@ -38,7 +38,7 @@ from guidance.funnel.multipliers import Multipliers, make_multipliers
 from guidance.funnel.reference import DenseReference, dense_reference
 from guidance.funnel.scaling import Scaling, scaling_from_bounds
 from guidance.funnel.settings import FunnelSettings
-from guidance.params import Constraints, Environment, Vehicle, model_params
+from guidance.params import Constraints, Environment, ModelParams, Vehicle, model_params
 
 
 @dataclass(frozen=True)
@@ -150,7 +150,7 @@ class FunnelProblem:
     scaling : state/input scaling;  A, B : physical node Jacobians
     Ah, Bh, Rh, Qmax_h : scaled Jacobians (active inputs), input and state bounds
     v_bound : (N, 3, 3) scaled speed bound or None;  mult : multipliers on the active inputs
-    ref : dense reference (for the Lipschitz sampling)
+    ref : dense reference (for the Lipschitz sampling);  p : model parameters
     """
 
     q_max: np.ndarray
@@ -166,6 +166,7 @@ class FunnelProblem:
     v_bound: np.ndarray | None
     mult: Multipliers
     ref: DenseReference
+    p: ModelParams
 
 
 def funnel_problem(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
@@ -186,7 +187,7 @@ def funnel_problem(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle:
         Ah=scaling.a_to_scaled(A), Bh=scaling.b_to_scaled(B)[:, :, mask],
         Rh=scaling.r_to_scaled(r_max)[:, mask][:, :, mask], Qmax_h=scaling.q_to_scaled(q_max),
         v_bound=v_bound, mult=make_multipliers(settings.multipliers).restricted(mask),
-        ref=dense_reference(t, x_ref, u_ref, p))
+        ref=dense_reference(t, x_ref, u_ref, p), p=p)
 
 
 def synthesize_funnel(
@@ -225,15 +226,14 @@ def synthesize_funnel(
     x_ref = np.asarray(x_ref, float)
     u_ref = np.asarray(u_ref, float)
     N = len(t)
-    p = model_params(vehicle, environment)
     s = settings
     if s.variant not in ("original", "balanced", "robust"):
         raise ValueError(f"unknown funnel variant {s.variant!r}")
 
     fp = funnel_problem(t, x_ref, u_ref, vehicle, environment, constraints, s)
     q_max, r_max, mask, scaling, A, B = fp.q_max, fp.r_max, fp.mask, fp.scaling, fp.A, fp.B
-    Ah, Bh, Rh, Qmax_h, v_bound, mult, ref = (fp.Ah, fp.Bh, fp.Rh, fp.Qmax_h, fp.v_bound,
-                                              fp.mult, fp.ref)
+    Ah, Bh, Rh, Qmax_h, v_bound, mult, ref, p = (fp.Ah, fp.Bh, fp.Rh, fp.Qmax_h, fp.v_bound,
+                                                 fp.mult, fp.ref, fp.p)
     timings["setup_s"] = time.perf_counter() - t_start
 
     objective = "balanced" if s.variant == "balanced" else "original"
