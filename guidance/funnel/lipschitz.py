@@ -21,6 +21,7 @@ node and on/inside the ellipsoid, everything in scaled units, and refined by a l
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +31,18 @@ from guidance.funnel.multipliers import Multipliers, group_ratios
 from guidance.funnel.reference import DenseReference
 from guidance.funnel.scaling import Scaling
 from guidance.params import ModelParams
+
+
+@dataclass(frozen=True)
+class FunnelPoints:
+    """Points of the funnel: η and ξ = K η physical (M, 13), (M, 6); η̂, ξ̂ scaled (active
+    inputs); P̂ η̂ = Q̂⁻¹ η̂, the gradient of V / 2 in scaled units."""
+
+    eta: np.ndarray
+    xi: np.ndarray
+    eta_h: np.ndarray
+    xi_h: np.ndarray
+    p_eta_h: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -61,15 +74,105 @@ def interpolate_nodes(t_nodes: np.ndarray, values: np.ndarray, t: np.ndarray) ->
 
 
 def sample_times(t_nodes: np.ndarray, per_node: int, rng: np.random.Generator) -> np.ndarray:
-    """Sample times around every node: uniform on [t_i - h_{i-1}/2, t_i + h_i/2] ∩ [t_1, t_N],
-    the node time itself first. Shape (N, per_node)."""
+    """Sample times around every node, uniform on its window (:func:`node_windows`), the node
+    time itself first. Shape (N, per_node)."""
     N = len(t_nodes)
-    h = np.diff(t_nodes)
-    lo = t_nodes - np.concatenate([[0.0], h / 2])
-    hi = t_nodes + np.concatenate([h / 2, [0.0]])
+    lo, hi = node_windows(t_nodes)
     ts = lo[:, None] + (hi - lo)[:, None] * rng.random((N, per_node))
     ts[:, 0] = t_nodes
     return ts
+
+
+def funnel_points(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scaling: Scaling,
+                  mask: np.ndarray, tt: np.ndarray, ss: np.ndarray) -> FunnelPoints:
+    """Points η = Q(t)^{1/2} s of the funnel and their feedback ξ = K(t) η, for unit-ball s.
+
+    Q(t), Y(t) are the linear interpolation of the scaled node matrices (§3.5.2) and
+    K η = Y Q⁻¹ η = Y Q^{-1/2} s, which stays bounded for a nearly singular Q.
+
+    Parameters
+    ----------
+    ref : dense reference;  Q_hat, Y_hat : (N, 13, 13), (N, nu, 13) scaled funnel
+    scaling : state/input scaling;  mask : (6,) the inputs the funnel controls
+    tt : (M,) times;  ss : (M, 13) points of the unit ball
+
+    Returns
+    -------
+    FunnelPoints
+    """
+    t_nodes = ref.t_nodes
+    Qt = interpolate_nodes(t_nodes, Q_hat, tt)
+    Yt = interpolate_nodes(t_nodes, Y_hat, tt)
+    w, vec = np.linalg.eigh(0.5 * (Qt + np.swapaxes(Qt, -1, -2)))
+    w = np.maximum(w, 0.0)
+    inv = np.where(w > 1e-14 * w[:, -1:], 1.0 / np.sqrt(np.maximum(w, 1e-300)), 0.0)
+    sv = np.einsum("mji,mj->mi", vec, ss)
+    eta_h = np.einsum("mij,mj->mi", vec, np.sqrt(w) * sv)
+    p_eta = np.einsum("mij,mj->mi", vec, inv * sv)
+    xi_h = np.einsum("mij,mj->mi", Yt, p_eta)
+    xi = np.zeros((len(tt), len(mask)))
+    xi[:, mask] = xi_h * scaling.su[mask]
+    return FunnelPoints(eta=eta_h * scaling.sx, xi=xi, eta_h=eta_h, xi_h=xi_h, p_eta_h=p_eta)
+
+
+def sphere_search(fun: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+                  value: np.ndarray, t0: np.ndarray, s0: np.ndarray, lo: np.ndarray,
+                  hi: np.ndarray, rounds: int, rng: np.random.Generator,
+                  candidates: int = 16) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Local random search for the maximum of ``fun`` on the unit sphere, from K seeds.
+
+    Every round draws ``candidates`` perturbations of each seed's direction (step 0.3,
+    shrinking by 0.6 per round) and time (kept in the seed's window [lo, hi]) and moves the
+    seed where a candidate is higher. The outer problems (3.70) and the decay check use it:
+    their maxima lie on the ellipsoid's surface and plain sampling misses the worst direction
+    in 13 dimensions.
+
+    Parameters
+    ----------
+    fun : (tt (M,), ss (M, n), seed (M,)) -> (M,) values, seed the index of the seed
+    value : (K,) values at the seeds;  t0 : (K,) times;  s0 : (K, n) directions
+    lo, hi : (K,) time windows;  rounds : number of rounds;  rng : seeded generator
+
+    Returns
+    -------
+    value, t, s : the best values (K,), their times (K,) and directions (K, n)
+    """
+    K, n = s0.shape
+    t_cur, s_cur = t0.copy(), s0 / np.linalg.norm(s0, axis=-1, keepdims=True)
+    value = value.copy()
+    seed = np.repeat(np.arange(K), candidates)
+    step = 0.3
+    for _ in range(rounds):
+        ss = s_cur[:, None, :] + step * rng.standard_normal((K, candidates, n))
+        ss /= np.linalg.norm(ss, axis=-1, keepdims=True)
+        tt = np.clip(t_cur[:, None] + step * (hi - lo)[:, None]
+                     * rng.standard_normal((K, candidates)), lo[:, None], hi[:, None])
+        g = fun(tt.ravel(), ss.reshape(-1, n), seed).reshape(K, candidates)
+        k = np.argmax(g, axis=-1)
+        g_best = g[np.arange(K), k]
+        up = g_best > value
+        value = np.where(up, g_best, value)
+        t_cur = np.where(up, tt[np.arange(K), k], t_cur)
+        s_cur = np.where(up[:, None], ss[np.arange(K), k], s_cur)
+        step *= 0.6
+    return value, t_cur, s_cur
+
+
+def node_windows(t_nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The sampling window of every node, [t_i - h_{i-1}/2, t_i + h_i/2] ∩ [t_1, t_N]."""
+    h = np.diff(t_nodes)
+    return (t_nodes - np.concatenate([[0.0], h / 2]), t_nodes + np.concatenate([h / 2, [0.0]]))
+
+
+def remainder(ref: DenseReference, A_nodes: np.ndarray, B_nodes: np.ndarray, p: ModelParams,
+              tt: np.ndarray, eta: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """r = f(x̄ + η, ū + ξ) - f(x̄, ū) - A(t) η - B(t) ξ, the channel term E p of (3.40)."""
+    t_nodes = ref.t_nodes
+    xr, ur = ref.x(tt), ref.u(tt)
+    At = interpolate_nodes(t_nodes, A_nodes, tt)
+    Bt = interpolate_nodes(t_nodes, B_nodes, tt)
+    return (dynamics(xr + eta, ur + xi, p) - dynamics(xr, ur, p)
+            - np.einsum("mij,mj->mi", At, eta) - np.einsum("mij,mj->mi", Bt, xi))
 
 
 def estimate_gamma(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
@@ -80,11 +183,10 @@ def estimate_gamma(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
     """γ_{o,i} = max over the samples of node i of Γ*_o(η_s), eq. (3.72), per output group o.
 
     With ``refine_rounds`` > 0 the outer problem (3.70) is solved further than by sampling: from
-    the best sample of every node and group, a local random search on the ellipsoid's surface
-    (16 candidates per round, step shrinking from 0.3 by 0.6 per round, time kept in the node's
-    window) raises the maximum. Γ* grows with the distance from the reference, so the maximum
-    lies on the surface. Plain sampling misses the worst direction in 13 dimensions: 8000 fresh
-    samples per node found up to 1.3x the γ of 2000.
+    the best sample of every node and group, :func:`sphere_search` on the ellipsoid's surface
+    (time kept in the node's window) raises the maximum. Γ* grows with the distance from the
+    reference, so the maximum lies on the surface. Plain sampling misses the worst direction in
+    13 dimensions: 8000 fresh samples per node found up to 1.3x the γ of 2000.
 
     Parameters
     ----------
@@ -104,69 +206,29 @@ def estimate_gamma(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
     N, n = Q_hat.shape[0], Q_hat.shape[1]
     n_o = len(mult.E)
     mask = np.ones(6, bool) if input_mask is None else np.asarray(input_mask, bool)
-    su = scaling.su[mask]
+    vmax = [0.0]
 
-    def ratios(tt: np.ndarray, ss: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        Qt = interpolate_nodes(t_nodes, Q_hat, tt)
-        Yt = interpolate_nodes(t_nodes, Y_hat, tt)
-        # η = Q^{1/2} s and ξ = K η = Y Q^{-1/2} s (bounded even for a nearly singular Q)
-        w, vec = np.linalg.eigh(0.5 * (Qt + np.swapaxes(Qt, -1, -2)))
-        w = np.maximum(w, 0.0)
-        inv = np.where(w > 1e-14 * w[:, -1:], 1.0 / np.sqrt(np.maximum(w, 1e-300)), 0.0)
-        sv = np.einsum("mji,mj->mi", vec, ss)
-        eta_h = np.einsum("mij,mj->mi", vec, np.sqrt(w) * sv)
-        xi_h = np.einsum("mij,mj->mi", Yt, np.einsum("mij,mj->mi", vec, inv * sv))
-        eta = eta_h * scaling.sx
-        xi = np.zeros((len(tt), 6))
-        xi[:, mask] = xi_h * su
-        xr, ur = ref.x(tt), ref.u(tt)
-        At = interpolate_nodes(t_nodes, A_nodes, tt)
-        Bt = interpolate_nodes(t_nodes, B_nodes, tt)
-        r = (dynamics(xr + eta, ur + xi, p) - dynamics(xr, ur, p)
-             - np.einsum("mij,mj->mi", At, eta) - np.einsum("mij,mj->mi", Bt, xi))
-        return group_ratios(r / scaling.sx, np.hstack([eta_h, xi_h]), mult)
+    def ratios(tt: np.ndarray, ss: np.ndarray) -> np.ndarray:
+        pts = funnel_points(ref, Q_hat, Y_hat, scaling, mask, tt, ss)
+        r = remainder(ref, A_nodes, B_nodes, p, tt, pts.eta, pts.xi)
+        g, v = group_ratios(r / scaling.sx, np.hstack([pts.eta_h, pts.xi_h]), mult)
+        vmax[0] = max(vmax[0], float(v.max()))
+        return g
 
     ts = sample_times(t_nodes, samples_per_node, rng).ravel()
     s = unit_ball_samples(rng, len(ts), n)
     G = np.empty((len(ts), n_o))
-    vmax = 0.0
     for a in range(0, len(ts), chunk):
         sl = slice(a, a + chunk)
-        G[sl], v = ratios(ts[sl], s[sl])
-        vmax = max(vmax, float(v.max()))
+        G[sl] = ratios(ts[sl], s[sl])
     G = G.reshape(N, samples_per_node, n_o)
     gam = G.max(axis=1)
-    best = np.arange(N)[:, None] * samples_per_node + G.argmax(axis=1)  # (N, n_o) sample index
     if refine_rounds > 0:
-        gam, vmax = _refine(ratios, gam, vmax, ts[best], s[best], t_nodes, refine_rounds, rng)
-    return LipschitzEstimate(gamma=gam, residual_max=vmax, samples=len(ts))
-
-
-def _refine(ratios, gam: np.ndarray, vmax: float, t0: np.ndarray, s0: np.ndarray,
-            t_nodes: np.ndarray, rounds: int, rng: np.random.Generator,
-            candidates: int = 16) -> tuple[np.ndarray, float]:
-    """Local random search of (3.70) from the best samples t0 (N, n_o), s0 (N, n_o, n)."""
-    N, n_o = gam.shape
-    n = s0.shape[-1]
-    h = np.diff(t_nodes)
-    lo = (t_nodes - np.concatenate([[0.0], h / 2]))[:, None]
-    hi = (t_nodes + np.concatenate([h / 2, [0.0]]))[:, None]
-    t_cur, s_cur = t0.copy(), s0 / np.linalg.norm(s0, axis=-1, keepdims=True)
-    step = 0.3
-    for _ in range(rounds):
-        ss = s_cur[:, :, None, :] + step * rng.standard_normal((N, n_o, candidates, n))
-        ss /= np.linalg.norm(ss, axis=-1, keepdims=True)
-        tt = np.clip(t_cur[:, :, None] + step * (hi - lo)[:, :, None]
-                     * rng.standard_normal((N, n_o, candidates)), lo[:, :, None], hi[:, :, None])
-        g, v = ratios(tt.ravel(), ss.reshape(-1, n))
-        g = np.einsum("iojo->ioj", g.reshape(N, n_o, candidates, n_o))  # group o of seed o
-        k = np.argmax(g, axis=-1)
-        g_best = np.take_along_axis(g, k[..., None], -1)[..., 0]
-        up = g_best > gam
-        gam = np.where(up, g_best, gam)
-        t_cur = np.where(up, np.take_along_axis(tt, k[..., None], -1)[..., 0], t_cur)
-        s_cur = np.where(up[..., None], np.take_along_axis(ss, k[..., None, None], 2)[:, :, 0],
-                         s_cur)
-        vmax = max(vmax, float(v.max()))
-        step *= 0.6
-    return gam, vmax
+        best = (np.arange(N)[:, None] * samples_per_node + G.argmax(axis=1)).ravel()
+        group = np.tile(np.arange(n_o), N)  # seed k = (node, group)
+        lo, hi = (np.repeat(w, n_o) for w in node_windows(t_nodes))
+        gam, _, _ = sphere_search(
+            lambda tt, ss, seed: ratios(tt, ss)[np.arange(len(tt)), group[seed]],
+            gam.ravel(), ts[best], s[best], lo, hi, refine_rounds, rng)
+        gam = gam.reshape(N, n_o)
+    return LipschitzEstimate(gamma=gam, residual_max=vmax[0], samples=len(ts))
