@@ -19,7 +19,7 @@ import numpy as np
 
 from guidance.funnel.feasible import InfeasibleReference
 from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed
-from guidance.funnel.settings import MULTIPLIERS, SOLVERS, VARIANTS, FunnelSettings
+from guidance.funnel.settings import MULTIPLIERS, SOLVERS, VALIDITY, VARIANTS, FunnelSettings
 from guidance.funnel.synthesis import FunnelResult, format_projection, synthesize_funnel
 from pdgsim.disturbance import disturbance_bounds
 from pdgsim.errors import BadInput, JobFailed
@@ -33,15 +33,12 @@ def funnel_settings(scenario: Scenario) -> FunnelSettings:
         settings = scenario.section("funnel")
     except AttributeError:
         settings = FunnelSettings()
-    if settings.variant not in VARIANTS:
-        raise BadInput(f"{scenario.source}: funnel.variant: must be one of "
-                       f"{', '.join(VARIANTS)} (got {settings.variant!r})")
-    if settings.multipliers not in MULTIPLIERS:
-        raise BadInput(f"{scenario.source}: funnel.multipliers: must be one of "
-                       f"{', '.join(MULTIPLIERS)} (got {settings.multipliers!r})")
-    if settings.inner_solver not in SOLVERS:
-        raise BadInput(f"{scenario.source}: funnel.inner_solver: must be one of "
-                       f"{', '.join(SOLVERS)} (got {settings.inner_solver!r})")
+    for key, accepted in (("variant", VARIANTS), ("multipliers", MULTIPLIERS),
+                          ("validity", VALIDITY), ("inner_solver", SOLVERS)):
+        value = getattr(settings, key)
+        if value not in accepted:
+            raise BadInput(f"{scenario.source}: funnel.{key}: must be one of "
+                           f"{', '.join(accepted)} (got {value!r})")
     return settings
 
 
@@ -94,8 +91,11 @@ def add_funnel(plan: Plan, scenario: Scenario, verbose: bool = True) -> Plan:
     if verbose:
         print(f"funnel ({res.variant}): {'converged' if res.converged else 'NOT converged'} "
               f"after {len(res.iterations) - 1} iterations in {res.time_s:.1f} s, gamma "
-              f"{'covers' if res.gamma_valid else 'does NOT cover'} the funnel; entry "
-              f"projections at t0: {format_projection(res.entry_projection())}")
+              f"{'covers' if res.gamma_valid else 'does NOT cover'} the funnel, decay "
+              f"(3.43) on the nonlinear model "
+              f"{'holds' if res.decay.worst_decay <= 0 else 'VIOLATED'} "
+              f"(max V̇ + αV {res.decay.worst_decay:+.3f}); entry projections at t0: "
+              f"{format_projection(res.entry_projection())}")
     if not res.certificate.passed:
         print(f"WARNING: funnel certificate FAILED: worst rescaled LMI eigenvalue "
               f"{res.certificate.worst_margin:.3e} at {res.certificate.worst_constraint} "

@@ -13,7 +13,7 @@ import pytest
 
 from pdgsim.controllers import make_controller
 from pdgsim.errors import JobFailed
-from pdgsim.funnelplan import add_funnel
+from pdgsim.funnelplan import add_funnel, synthesize_for_plan
 from pdgsim.planfile import load_plan, save_plan
 from pdgsim.planning import plan_scenario
 from pdgsim.scenario import load_scenario
@@ -115,3 +115,27 @@ def test_local_search_of_the_outer_problem_raises_the_sampled_gamma(small_case):
     assert plain.gamma.shape == refined.gamma.shape == (len(plan.t), len(mult.E))
     assert np.all(refined.gamma >= plain.gamma)
     assert refined.gamma.sum() > 1.05 * plain.gamma.sum()
+
+
+def test_decay_validity_gives_a_larger_funnel_meeting_the_decay_condition(small_case):
+    """``funnel.validity = "decay"``: the smallest multiple of the sampled γ whose funnel meets
+    (3.43) on the nonlinear model. Its entry is larger than the γ-covered one in every group,
+    its LMIs pass the certificate, and the fresh decay check of the result holds."""
+    scenario, plan, res_lip = small_case
+    sc = load_scenario(SCENARIO, ["planner.nodes=5", 'funnel.validity="decay"'])
+    res = synthesize_for_plan(plan, sc, verbose=False)
+    assert res.certificate.passed and res.converged
+    assert res.decay.worst_decay <= 0.0
+    assert np.all(res.entry_projection()[1:] > res_lip.entry_projection()[1:])
+    # the sector bound of the γ used does not cover this funnel: that is the point
+    assert not res.gamma_valid
+
+
+def test_unknown_validity_is_one_line_bad_input(capsys, tmp_path):
+    from pdgsim.cli import main
+
+    code = main(["plan", SCENARIO, "--set", 'funnel.validity="sometimes"', "--funnel",
+                 "--out", str(tmp_path / "plan.npz")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert err.count("\n") == 0 and "funnel.validity: must be one of lipschitz, decay" in err

@@ -13,8 +13,13 @@ tilt, miss distance min / median / max, wall time. The scenario is the one store
 ``--set`` overrides its keys for the flight (e.g. ``control.rate_limits=true``, ``sim.*``; the
 plan and its funnel stay as they are).
 ``--plots DIR`` writes the V(t) and state-grid figures (:mod:`pdgsim.funnel_figures`),
-``--json OUT`` the summary and per-run values. Exit 0 when done (whatever the numbers say),
-2 on bad input (one line).
+``--json OUT`` the summary and per-run values.
+
+``--decay`` replaces the Monte Carlo by the decay check (3.43) of the funnel on the nonlinear
+model (:mod:`pdgsim.funnel_decay`, ``--samples`` boundary samples per node, default 2000 then)
+and one flight from the worst boundary point of every node window; it prints the largest
+V̇ + αV and V̇ per node and the largest V of each flight, ``--plots DIR`` writes
+``funnel_decay.png``. Exit 0 when done (whatever the numbers say), 2 on bad input (one line).
 """
 
 from __future__ import annotations
@@ -26,7 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
+from guidance.funnel.synthesis import describe_decay
 from pdgsim.errors import BadInput
+from pdgsim.funnel_decay import LEAVE_TOL, decay_flights, plan_decay_check, write_decay_figure
 from pdgsim.funnel_figures import write_funnel_figures
 from pdgsim.funnelcheck import FunnelMonteCarlo, boundary_states, fly_funnel
 from pdgsim.planfile import load_plan
@@ -45,7 +52,8 @@ class _Parser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="funnel_study", description=__doc__.splitlines()[0])
     ap.add_argument("plan", metavar="PLAN.npz", help="plan file with a funnel")
-    ap.add_argument("--samples", type=int, default=100, help="number of runs (default 100)")
+    ap.add_argument("--samples", type=int, help="number of runs (default 100; with --decay "
+                    "boundary samples per node, default 2000)")
     ap.add_argument("--scale", type=float, default=0.95,
                     help="starts on SCALE x the entry boundary (default 0.95)")
     ap.add_argument("--disturbed", action="store_true", help="thesis eq. (4.5) disturbances")
@@ -55,6 +63,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="override a key of the plan's scenario for the flight, repeatable")
     ap.add_argument("--plots", metavar="DIR", help="write the figures into DIR")
     ap.add_argument("--json", metavar="OUT", help="write summary and per-run values to OUT")
+    ap.add_argument("--decay", action="store_true",
+                    help="decay check (3.43) on the nonlinear model instead of the Monte Carlo")
     ap.add_argument("--quiet", action="store_true", help="no per-run progress")
     return ap
 
@@ -73,8 +83,44 @@ def _study_json(mc: FunnelMonteCarlo, plan_path: str, figures: list[Path]) -> di
     }
 
 
+def decay_study(args: argparse.Namespace, plan, scenario) -> int:
+    """``--decay``: the decay check and the flights from the worst boundary points."""
+    sf, dc = plan_decay_check(scenario, plan, samples_per_node=args.samples, seed=args.seed)
+    flights = decay_flights(scenario, plan, sf, dc, duration=1.0)
+    print(f"decay check (3.43) of {args.plan} (N = {len(plan.t)}, {args.samples} boundary "
+          f"samples per node + search, alpha = {dc.alpha:g})")
+    print(f"  {describe_decay(dc)}")
+    print("  node   t (s)   max Vdot+aV   max Vdot   max V of the flight (1 s)")
+    for fl in flights:
+        print(f"  {fl.node:4d} {dc.t_worst[fl.node]:7.2f} {fl.vdot + dc.alpha:+13.4f} "
+              f"{fl.vdot:+10.4f} {fl.V.max():10.4f}")
+    left = [fl.node for fl in flights if fl.left]
+    print(f"  flights leaving the funnel (V > 1 + {LEAVE_TOL:g}): {len(left)} / {len(flights)}")
+    if args.plots:
+        out = Path(args.plots)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            write_decay_figure(out / "funnel_decay.png", plan, dc, flights,
+                               title=f"decay check (3.43): {Path(args.plan).name}")
+        except OSError as exc:
+            raise BadInput(f"--plots: {args.plots}: cannot write ({exc.strerror or exc})") from None
+        print(f"figure: {out / 'funnel_decay.png'}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({
+            "plan": args.plan, "alpha": dc.alpha, "samples_per_node": args.samples,
+            "worst_decay": dc.worst_decay, "worst_vdot": dc.worst_vdot,
+            "invariant": dc.invariant,
+            "nodes": [{"node": fl.node, "t": float(dc.t_worst[fl.node]), "vdot": fl.vdot,
+                       "flight_max_V": float(fl.V.max()), "left": fl.left}
+                      for fl in flights]}, indent=1))
+        print(f"json: {args.json}")
+    return 0
+
+
 def study(args: argparse.Namespace) -> int:
     """Run the study of parsed ``args``; raises BadInput on bad input."""
+    if args.samples is None:
+        args.samples = 2000 if args.decay else 100
     if args.samples < 1:
         raise BadInput(f"--samples: must be >= 1 (got {args.samples})")
     if not args.scale > 0.0:
@@ -93,6 +139,8 @@ def study(args: argparse.Namespace) -> int:
         raise BadInput(f"{args.plan}: Q: the plan has no funnel "
                        "(make one with `pdgsim plan SCENARIO --funnel --out plan.npz`)")
     scenario = loads_scenario(plan.scenario, f"{args.plan} (scenario)", args.overrides)
+    if args.decay:
+        return decay_study(args, plan, scenario)
     seed = scenario.seed if args.seed is None else args.seed
     x0s = boundary_states(plan, args.samples, np.random.default_rng([seed, START_STREAM]),
                           scale=args.scale)

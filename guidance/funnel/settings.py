@@ -19,6 +19,8 @@ VARIANTS = ("original", "balanced", "robust")
 SOLVERS = ("clarabel", "scs")
 #: Accepted values of :attr:`FunnelSettings.multipliers` (:mod:`guidance.funnel.multipliers`).
 MULTIPLIERS = MULTIPLIER_KINDS
+#: Accepted values of :attr:`FunnelSettings.validity`.
+VALIDITY = ("lipschitz", "decay")
 
 
 @dataclass(frozen=True)
@@ -36,6 +38,15 @@ class FunnelSettings:
         ``"channels"`` (default) one multiplier and one γ per output group of the channel table
         of §4.2.1 (m, v, Θ, ω), each bounded by the inputs of its own channels; ``"single"`` the
         thesis multiplier (3.67), one γ for all channels against all inputs.
+    validity : str
+        What makes an iterate of Algorithm 1 acceptable. ``"lipschitz"`` (default): γ re-sampled
+        on the new funnel with its own gain does not exceed the γ used, so the multiplier (3.67)
+        covers the funnel (damped γ steps until it does, :mod:`guidance.funnel.synthesis`).
+        ``"decay"``: the decay condition (3.43) itself, checked on the nonlinear model on the
+        funnel boundary (:mod:`guidance.funnel.decay`); γ = c γ̂ with γ̂ sampled on the γ = 0
+        funnel and the smallest c found by bisection over ``max_iterations`` solves. Both
+        rest on sampling; the second drops the sector bound's worst case and gives a larger
+        funnel (thesis case: r 34-39 m against 20-23 m).
     alpha : float
         Decay rate α of eq. (3.43).
     kappa_tol : float
@@ -80,6 +91,7 @@ class FunnelSettings:
 
     variant: str = "original"
     multipliers: str = "channels"
+    validity: str = "lipschitz"
     alpha: float = 0.05
     kappa_tol: float = 0.5
     width: float = 15.0

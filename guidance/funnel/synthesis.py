@@ -14,10 +14,14 @@
    with its own gain; where it exceeds the γ used, the next iteration uses the geometric mean of
    the two (a damped fixed-point step; the last iteration their maximum), and the funnel
    returned is the latest whose γ covers it.
+   With ``settings.validity = "decay"`` the test of an iterate is the decay condition (3.43)
+   itself on the nonlinear model (:mod:`guidance.funnel.decay`) instead of γ's coverage:
+   γ = c γ̂ with γ̂ sampled on the γ = 0 funnel, c bisected from 1/2 (:func:`_decay_search`).
 4. Robust variant (thesis §4.2.3): one more solve with the invariance condition (3.86), the
    γ of the converged iteration and the scenario's disturbance bounds.
-5. Certificate: every LMI re-assembled and checked (:mod:`guidance.funnel.certificate`), and γ
-   re-estimated on the final funnel with the final K (a posteriori ratio reported).
+5. Certificate: every LMI re-assembled and checked (:mod:`guidance.funnel.certificate`), γ
+   re-estimated on the final funnel with the final K (a posteriori ratio reported), and the
+   decay condition (3.43) checked on the nonlinear model on fresh boundary samples.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ import numpy as np
 
 from guidance.dynamics import V, jacobians
 from guidance.funnel.certificate import Certificate, check_certificate, lmi_matrices
+from guidance.funnel.decay import DecayCheck, decay_check
 from guidance.funnel.feasible import feasible_ellipsoids, speed_bounds
 from guidance.funnel.lipschitz import estimate_gamma
 from guidance.funnel.lmi import FunnelInfeasible, FunnelSDP, FunnelSolveFailed, SDPSolution
@@ -70,10 +75,13 @@ class FunnelResult:
     alpha : decay rate;  gamma : (N, n_o) Lipschitz constants used in the final solve, per
     node and output group of the multiplier structure (``multipliers``: their names)
     Q_max, R_max : feasible ellipsoids (3.59), (3.62)
-    iterations : table rows;  converged : κ ≥ κ_tol reached with a valid γ
-    gamma_valid : γ re-sampled on the returned funnel (same samples) does not exceed the γ used
+    iterations : table rows;  converged : validity ``"lipschitz"``: κ ≥ κ_tol reached with a
+    valid γ; ``"decay"``: a funnel meeting the decay check found
+    gamma_valid : γ re-sampled on the returned funnel does not exceed the γ used (validity
+    ``"lipschitz"``: the iteration's samples; ``"decay"``: the a-posteriori samples)
     certificate : LMI check of the final solve;  gamma_posterior : (N, n_o) γ re-estimated on the
-    final funnel with its K;  time_s : wall time of the whole synthesis
+    final funnel with its K;  decay : the decay condition (3.43) checked on the nonlinear model
+    on the final funnel (:mod:`guidance.funnel.decay`);  time_s : wall time of the synthesis
     """
 
     Q: np.ndarray
@@ -88,6 +96,7 @@ class FunnelResult:
     gamma_valid: bool
     certificate: Certificate
     gamma_posterior: np.ndarray
+    decay: DecayCheck
     time_s: float
     variant: str
     multipliers: tuple[str, ...] = ("all",)
@@ -130,7 +139,9 @@ def disturbance_input(bounds: np.ndarray, scaling: Scaling) -> np.ndarray:
     return Fw / scaling.sx[:, None]
 
 
-def _to_physical(sol: SDPSolution, scaling: Scaling, mask: np.ndarray):
+def physical_funnel(sol: SDPSolution, scaling: Scaling,
+                    mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Q, Y, K = Y Q⁻¹ in physical units (DESIGN.md plan fields) from a scaled SDP solution."""
     Q = scaling.q_from_scaled(sol.Q)
     Q = 0.5 * (Q + np.swapaxes(Q, -1, -2))
     Y = np.zeros((Q.shape[0], 6, Q.shape[1]))
@@ -251,7 +262,7 @@ def synthesize_funnel(
     rows: list[FunnelIteration] = []
 
     def record(it, sol, kappa, gamma, g_time, size=size):
-        Qp, _, _ = _to_physical(sol, scaling, mask)
+        Qp, _, _ = physical_funnel(sol, scaling, mask)
         proj = np.sqrt(np.diag(Qp[0]))
         row = FunnelIteration(
             iteration=it, solver=sol.solver, variables=size["variables"], rows=size["rows"],
@@ -268,77 +279,81 @@ def synthesize_funnel(
                      w_q=s.w_q, margin=s.lmi_margin, speed_bound=v_bound)
     sol = sdp0.solve(gamma, Qmax_h, solver=inner)
     record(0, sol, fill_ratio(sol.Q[0], Qmax_h[0]), gamma, 0.0, sdp0.size)
-    # Sampling region (Q_max,1, Y_max,1) = (Q_0, Y_0) as in Algorithm 1.
-    Qb, Yb = sol.Q.copy(), sol.Y.copy()
-    converged = False
-    last, valid, gamma_next = sol, False, None
-    last_valid = None  # (sol, gamma) of the latest iteration whose γ covers its own funnel
-    for it in range(1, s.max_iterations + 1):
-        tg = time.perf_counter()
-        if gamma_next is None:
-            say(f"funnel: iteration {it}: sampling gamma ({s.samples_per_node} samples x {N} "
-                "nodes) ...")
-            # common random numbers: the same times and unit-ball directions every iteration,
-            # so γ on the region and γ on the new funnel differ only through Q and K
-            est = estimate_gamma(ref, Qb, Yb, A, B, scaling, mult, p, s.samples_per_node,
-                                 np.random.default_rng([seed, 1]), input_mask=mask,
-                                 refine_rounds=s.gamma_refine_rounds)
-            gamma_it, residual = est.gamma, f"|v| max {est.residual_max:.1e}"
-        else:
-            gamma_it, residual = gamma_next, "damped update"
-        g_time = time.perf_counter() - tg
-        per_group = ", ".join(f"{name} {g:.3g}" for name, g in zip(mult.outputs, gamma_it.max(0)))
-        say(f"funnel: iteration {it}: gamma max {per_group} ({residual}), solving SDP ...")
-        try:
-            sol = sdp.solve(gamma_it, Qmax_h, solver=inner)
-        except FunnelSolveFailed as exc:
-            if it == 1:
-                raise
-            say(f"funnel: iteration {it}: {exc}; keeping iteration {it - 1}")
-            break
-        kappa = fill_ratio(sol.Q[0], Qb[0])
-        gamma = gamma_it
-        last = sol
-        # validity: γ re-sampled on the new funnel with its own gain must not exceed γ used
-        post = estimate_gamma(ref, sol.Q, sol.Y, A, B, scaling, mult, p, s.samples_per_node,
-                              np.random.default_rng([seed, 1]), input_mask=mask,
-                              refine_rounds=s.gamma_refine_rounds).gamma
-        g_time = time.perf_counter() - tg - sol.solve_time_s
-        record(it, sol, kappa, gamma, g_time)
-        ratio = post / np.maximum(gamma, 1e-300)
-        valid = bool(np.all(ratio <= 1.0))
-        say(f"funnel: iteration {it}: gamma on the new funnel / gamma used: max "
-            f"{ratio.max():.3f}, min {ratio.min():.3f} ({'valid' if valid else 'NOT valid'})")
-        if valid:
-            last_valid = (sol, gamma)
-        if valid and kappa >= s.kappa_tol:
-            converged = True
-            break
-        if not valid:
-            # The funnel left the sampled region. The plain fixed-point step (next γ = γ on
-            # this funnel) oscillates: the funnel size scales about as 1/γ and γ about as the
-            # size. The geometric mean of γ used and γ re-sampled converges in a step or two;
-            # GAMMA_STEP_MARGIN lands the fixed point on the valid side. After such a step Qb
-            # is the previous funnel, so κ compares two successive funnels (≈ 1): converged
-            # then means valid.
-            gamma_next = np.sqrt(gamma * np.maximum(post, 1e-300)) * GAMMA_STEP_MARGIN
-            if it == s.max_iterations - 1:
-                # the last solve: never below the γ used or re-sampled, so that the funnel
-                # returned (smaller where γ grew) is covered by its γ
-                gamma_next = np.maximum(gamma, post) * GAMMA_STEP_MARGIN
-            Qb, Yb = sol.Q.copy(), sol.Y.copy()
-            continue
-        gamma_next = None
-        zeta = contraction(kappa, s.zeta_min, s.width)
-        say(f"funnel: kappa {kappa:.3f} < {s.kappa_tol}: contracting the region by zeta = {zeta:.3f}")
-        Qb, Yb = zeta * Qb, zeta * Yb
-    if not valid and last_valid is not None:
-        say("funnel: the last iteration's gamma does not cover its funnel; returning the latest "
-            "valid iteration")
-        last, gamma, valid = *last_valid, True
-    elif not valid:
-        say("funnel: WARNING: no iteration's gamma covers its own funnel (re-sampled gamma above "
-            "the gamma used); the LMIs hold for the gamma used, the invariance is not shown")
+    if s.validity == "decay":
+        last, gamma, valid, converged, Qb = _decay_search(
+            sdp, sol, Qmax_h, ref, A, B, scaling, mult, p, mask, s, seed, inner, say, record)
+    else:
+        # Sampling region (Q_max,1, Y_max,1) = (Q_0, Y_0) as in Algorithm 1.
+        Qb, Yb = sol.Q.copy(), sol.Y.copy()
+        converged = False
+        last, valid, gamma_next = sol, False, None
+        last_valid = None  # (sol, gamma) of the latest iteration whose γ covers its own funnel
+        for it in range(1, s.max_iterations + 1):
+            tg = time.perf_counter()
+            if gamma_next is None:
+                say(f"funnel: iteration {it}: sampling gamma ({s.samples_per_node} samples x {N} "
+                    "nodes) ...")
+                # common random numbers: the same times and unit-ball directions every iteration,
+                # so γ on the region and γ on the new funnel differ only through Q and K
+                est = estimate_gamma(ref, Qb, Yb, A, B, scaling, mult, p, s.samples_per_node,
+                                     np.random.default_rng([seed, 1]), input_mask=mask,
+                                     refine_rounds=s.gamma_refine_rounds)
+                gamma_it, residual = est.gamma, f"|v| max {est.residual_max:.1e}"
+            else:
+                gamma_it, residual = gamma_next, "damped update"
+            g_time = time.perf_counter() - tg
+            per_group = ", ".join(f"{name} {g:.3g}" for name, g in zip(mult.outputs, gamma_it.max(0)))
+            say(f"funnel: iteration {it}: gamma max {per_group} ({residual}), solving SDP ...")
+            try:
+                sol = sdp.solve(gamma_it, Qmax_h, solver=inner)
+            except FunnelSolveFailed as exc:
+                if it == 1:
+                    raise
+                say(f"funnel: iteration {it}: {exc}; keeping iteration {it - 1}")
+                break
+            kappa = fill_ratio(sol.Q[0], Qb[0])
+            gamma = gamma_it
+            last = sol
+            # validity: γ re-sampled on the new funnel with its own gain must not exceed γ used
+            post = estimate_gamma(ref, sol.Q, sol.Y, A, B, scaling, mult, p, s.samples_per_node,
+                                  np.random.default_rng([seed, 1]), input_mask=mask,
+                                  refine_rounds=s.gamma_refine_rounds).gamma
+            g_time = time.perf_counter() - tg - sol.solve_time_s
+            record(it, sol, kappa, gamma, g_time)
+            ratio = post / np.maximum(gamma, 1e-300)
+            valid = bool(np.all(ratio <= 1.0))
+            say(f"funnel: iteration {it}: gamma on the new funnel / gamma used: max "
+                f"{ratio.max():.3f}, min {ratio.min():.3f} ({'valid' if valid else 'NOT valid'})")
+            if valid:
+                last_valid = (sol, gamma)
+            if valid and kappa >= s.kappa_tol:
+                converged = True
+                break
+            if not valid:
+                # The funnel left the sampled region. The plain fixed-point step (next γ = γ on
+                # this funnel) oscillates: the funnel size scales about as 1/γ and γ about as the
+                # size. The geometric mean of γ used and γ re-sampled converges in a step or two;
+                # GAMMA_STEP_MARGIN lands the fixed point on the valid side. After such a step Qb
+                # is the previous funnel, so κ compares two successive funnels (≈ 1): converged
+                # then means valid.
+                gamma_next = np.sqrt(gamma * np.maximum(post, 1e-300)) * GAMMA_STEP_MARGIN
+                if it == s.max_iterations - 1:
+                    # the last solve: never below the γ used or re-sampled, so that the funnel
+                    # returned (smaller where γ grew) is covered by its γ
+                    gamma_next = np.maximum(gamma, post) * GAMMA_STEP_MARGIN
+                Qb, Yb = sol.Q.copy(), sol.Y.copy()
+                continue
+            gamma_next = None
+            zeta = contraction(kappa, s.zeta_min, s.width)
+            say(f"funnel: kappa {kappa:.3f} < {s.kappa_tol}: contracting the region by zeta = {zeta:.3f}")
+            Qb, Yb = zeta * Qb, zeta * Yb
+        if not valid and last_valid is not None:
+            say("funnel: the last iteration's gamma does not cover its funnel; returning the latest "
+                "valid iteration")
+            last, gamma, valid = *last_valid, True
+        elif not valid:
+            say("funnel: WARNING: no iteration's gamma covers its own funnel (re-sampled gamma above "
+                "the gamma used); the LMIs hold for the gamma used, the invariance is not shown")
 
     final = last
     final_sdp = sdp
@@ -401,7 +416,7 @@ def synthesize_funnel(
     say(f"funnel: certificate {'PASSED' if cert.passed else 'FAILED'}: worst rescaled eigenvalue "
         f"margin {cert.worst_margin:.3e} ({cert.worst_constraint}) over {len(cert.margins)} "
         "matrices")
-    Q, Y, K = _to_physical(final, scaling, mask)
+    Q, Y, K = physical_funnel(final, scaling, mask)
     tp = time.perf_counter()
     post = estimate_gamma(ref, final.Q, final.Y, A, B, scaling, mult, p, 4 * s.samples_per_node,
                           np.random.default_rng([seed, 10_000]), input_mask=mask,
@@ -410,11 +425,91 @@ def synthesize_funnel(
     ratio = np.max(post / np.maximum(gamma, 1e-300)) if np.any(gamma > 0) else float("inf")
     say(f"funnel: a-posteriori gamma on the final funnel ({4 * s.samples_per_node} fresh samples "
         f"per node) / gamma used: max {ratio:.3f}")
+    if s.validity == "decay":
+        valid = bool(ratio <= 1.0)
+    td = time.perf_counter()
+    decay = decay_check(ref, final.Q, final.Y, scaling, p, s.alpha, 4 * s.samples_per_node,
+                        np.random.default_rng([seed, 10_001]), input_mask=mask)
+    timings["decay_check_s"] = time.perf_counter() - td
+    say(f"funnel: decay check (3.43) on the nonlinear model ({4 * s.samples_per_node} fresh "
+        f"boundary samples per node + search): {describe_decay(decay)}")
     return FunnelResult(
         Q=Q, Y=Y, K=K, alpha=s.alpha, gamma=gamma, Q_max=q_max, R_max=r_max, iterations=rows,
         converged=converged, gamma_valid=valid, certificate=cert, gamma_posterior=post,
-        time_s=time.perf_counter() - t_start, variant=s.variant, multipliers=mult.outputs,
-        timings=timings)
+        decay=decay, time_s=time.perf_counter() - t_start, variant=s.variant,
+        multipliers=mult.outputs, timings=timings)
+
+
+def describe_decay(dc: DecayCheck) -> str:
+    """One line on a decay check: the largest V̇ + αV found on the boundary and where."""
+    i = int(np.argmax(dc.vdot))
+    verdict = ("(3.43) holds at every point found" if dc.worst_decay <= 0.0 else
+               "invariant, (3.43) violated" if dc.invariant else
+               "NOT invariant: trajectories leave the funnel there")
+    return (f"max V̇ + αV = {dc.worst_decay:+.3f} 1/s, V̇ = {dc.worst_vdot:+.3f} at "
+            f"t = {dc.t_worst[i]:.2f} s; {verdict}")
+
+
+def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: DenseReference,
+                  A: np.ndarray, B: np.ndarray, scaling: Scaling, mult: Multipliers,
+                  p: ModelParams, mask: np.ndarray, s: FunnelSettings, seed: int, inner: str,
+                  say: Callable[[str], None], record: Callable):
+    """Validity ``"decay"``: the smallest multiple c γ̂ of the sampled γ whose funnel meets (3.43).
+
+    γ̂ is the Lipschitz estimate (3.72) on the region of Algorithm 1, the γ = 0 funnel with its
+    gain. Every iteration solves (3.77) with γ = c γ̂ and checks the decay condition on the
+    nonlinear model (:func:`~guidance.funnel.decay.decay_check`); c is bisected from 1/2 (up by
+    doubling while no funnel meets it). The sector bound of γ̂ charges every sample with the
+    worst direction of the channel term; the check asks only that the Lyapunov function decay at
+    rate α on the funnel boundary, the property the multiplier exists to ensure (3.48).
+
+    Returns
+    -------
+    (sol, gamma, valid, converged, Qb) : the funnel of the smallest c that met the check (else
+    the last one), its γ, whether it met the check, the same, the sampling region
+    """
+    def check(sol: SDPSolution) -> DecayCheck:
+        return decay_check(ref, sol.Q, sol.Y, scaling, p, s.alpha, s.samples_per_node,
+                           np.random.default_rng([seed, 2]), input_mask=mask)
+
+    dc = check(sol0)
+    say(f"funnel: iteration 0: decay check: {describe_decay(dc)}")
+    if dc.worst_decay <= 0.0:
+        return sol0, np.zeros((len(sol0.Q), len(mult.E))), True, True, sol0.Q
+    tg = time.perf_counter()
+    say(f"funnel: sampling gamma on the gamma = 0 funnel ({s.samples_per_node} samples x "
+        f"{len(sol0.Q)} nodes) ...")
+    g_hat = estimate_gamma(ref, sol0.Q, sol0.Y, A, B, scaling, mult, p, s.samples_per_node,
+                           np.random.default_rng([seed, 1]), input_mask=mask,
+                           refine_rounds=s.gamma_refine_rounds).gamma
+    g_time = time.perf_counter() - tg
+    lo, hi, c = 0.0, math.inf, 0.5
+    best, last = None, None
+    for it in range(1, s.max_iterations + 1):
+        say(f"funnel: iteration {it}: gamma = {c:.4g} x sampled, solving SDP ...")
+        try:
+            sol = sdp.solve(c * g_hat, Qmax_h, solver=inner)
+        except FunnelSolveFailed as exc:
+            if last is None:
+                raise
+            say(f"funnel: iteration {it}: {exc}; keeping iteration {it - 1}")
+            break
+        tc = time.perf_counter()
+        dc = check(sol)
+        record(it, sol, fill_ratio(sol.Q[0], sol0.Q[0]), c * g_hat,
+               g_time + time.perf_counter() - tc)
+        g_time = 0.0
+        say(f"funnel: iteration {it}: decay check: {describe_decay(dc)}")
+        last = (sol, c * g_hat)
+        if dc.worst_decay <= 0.0:
+            best, hi = (sol, c * g_hat), c
+        else:
+            lo = c
+        c = 0.5 * (lo + hi) if math.isfinite(hi) else 2.0 * c
+    if best is None:
+        say("funnel: WARNING: no funnel met the decay check; returning the last one")
+        return *last, False, False, sol0.Q
+    return *best, True, True, sol0.Q
 
 
 def _shrink_into_bounds(sol: SDPSolution, q_max: np.ndarray, r_max: np.ndarray,

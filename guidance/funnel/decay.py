@@ -1,0 +1,134 @@
+"""The decay condition (3.43) on the funnel boundary, checked on the nonlinear model by sampling.
+
+The LMIs (3.77) impose V̇ ≤ -αV, eq. (3.48), for the difference dynamics (3.40) with a channel
+term bounded by the Lipschitz estimates γ. This module checks the condition itself, without the
+multiplier relaxation: at points η of the boundary V = ηᵀQ⁻¹η = 1 with the funnel's feedback
+ξ = K η,
+
+    V̇ = 2 ηᵀ Q⁻¹ η̇ - ηᵀ Q⁻¹ Q̇ Q⁻¹ η,   η̇ = f(x̄ + η, ū + ξ) - f(x̄, ū)   (nonlinear, (3.37)),
+
+with Q(t), Y(t) linear between nodes (Q̇ of the interval). The 1-level set is invariant where
+V̇ ≤ 0 on it, and (3.43) holds there where V̇ + α ≤ 0. The check samples each node's window as
+the γ estimate does (:mod:`guidance.funnel.lipschitz`) and searches on from the worst sample of
+every node; a positive maximum is a point where a trajectory leaves the funnel (a flight from
+it shows V > 1). Like the sampled γ (3.72) it is evidence, not a proof.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidance.dynamics import dynamics
+from guidance.funnel.lipschitz import (
+    funnel_points, node_windows, sample_times, sphere_search,
+)
+from guidance.funnel.reference import DenseReference
+from guidance.funnel.scaling import Scaling
+from guidance.params import ModelParams
+
+
+@dataclass(frozen=True)
+class DecayCheck:
+    """Result of :func:`decay_check`.
+
+    Attributes
+    ----------
+    vdot : (N,) largest V̇ found on the boundary in each node's window (invariance: ≤ 0)
+    t_worst : (N,) time of it;  s_worst : (N, 13) its unit direction, η = Q̂(t)^{1/2} s scaled
+    alpha : decay rate of (3.43);  samples : sample count (before the local search)
+    """
+
+    vdot: np.ndarray
+    t_worst: np.ndarray
+    s_worst: np.ndarray
+    alpha: float
+    samples: int
+
+    @property
+    def worst_vdot(self) -> float:
+        """Largest V̇ on the boundary."""
+        return float(self.vdot.max())
+
+    @property
+    def worst_decay(self) -> float:
+        """Largest V̇ + αV on the boundary, eq. (3.43) (≤ 0 where it holds)."""
+        return self.worst_vdot + self.alpha
+
+    @property
+    def invariant(self) -> bool:
+        """V̇ ≤ 0 at every boundary point found: no sampled trajectory leaves the funnel."""
+        return self.worst_vdot <= 0.0
+
+
+def boundary_vdot(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scaling: Scaling,
+                  mask: np.ndarray, p: ModelParams, tt: np.ndarray,
+                  ss: np.ndarray) -> np.ndarray:
+    """V̇ at the funnel points η = Q̂(t)^{1/2} s, on the nonlinear model (module docstring).
+
+    Parameters
+    ----------
+    ref : dense reference;  Q_hat, Y_hat : (N, 13, 13), (N, nu, 13) scaled funnel
+    scaling : state/input scaling;  mask : (6,) the inputs the funnel controls
+    p : model parameters;  tt : (M,) times;  ss : (M, 13) unit directions (V = |s|²)
+
+    Returns
+    -------
+    (M,) V̇ = dV/dt along the closed loop u = ū + K(t)(x - x̄), 1/s
+    """
+    t_nodes = ref.t_nodes
+    pts = funnel_points(ref, Q_hat, Y_hat, scaling, mask, tt, ss)
+    eta_dot = (dynamics(ref.x(tt) + pts.eta, ref.u(tt) + pts.xi, p)
+               - dynamics(ref.x(tt), ref.u(tt), p)) / scaling.sx
+    k = np.clip(np.searchsorted(t_nodes, tt, side="right") - 1, 0, len(t_nodes) - 2)
+    q_dot = (Q_hat[k + 1] - Q_hat[k]) / np.diff(t_nodes)[k, None, None]
+    g = pts.p_eta_h
+    return 2.0 * np.einsum("mi,mi->m", g, eta_dot) - np.einsum("mi,mij,mj->m", g, q_dot, g)
+
+
+def decay_check(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scaling: Scaling,
+                p: ModelParams, alpha: float, samples_per_node: int, rng: np.random.Generator,
+                input_mask: np.ndarray | None = None, search_rounds: int = 12,
+                chunk: int = 20000) -> DecayCheck:
+    """Largest V̇ on the funnel boundary per node window, by sampling and local search.
+
+    Parameters
+    ----------
+    ref : dense reference;  Q_hat, Y_hat : (N, 13, 13), (N, nu, 13) scaled funnel
+    scaling : state/input scaling;  p : model parameters;  alpha : decay rate α of (3.43)
+    samples_per_node : boundary samples per node;  rng : seeded generator
+    input_mask : (6,) bool, the inputs the funnel controls (default all)
+    search_rounds : rounds of :func:`~guidance.funnel.lipschitz.sphere_search` from the worst
+        sample of every node
+
+    Returns
+    -------
+    DecayCheck
+    """
+    t_nodes = ref.t_nodes
+    N, n = Q_hat.shape[0], Q_hat.shape[1]
+    mask = np.ones(6, bool) if input_mask is None else np.asarray(input_mask, bool)
+
+    def vdot(tt: np.ndarray, ss: np.ndarray, _seed=None) -> np.ndarray:
+        return boundary_vdot(ref, Q_hat, Y_hat, scaling, mask, p, tt, ss)
+
+    ts = sample_times(t_nodes, samples_per_node, rng).ravel()
+    s = rng.standard_normal((len(ts), n))
+    s /= np.linalg.norm(s, axis=1, keepdims=True)
+    vd = np.concatenate([vdot(ts[a:a + chunk], s[a:a + chunk])
+                         for a in range(0, len(ts), chunk)]).reshape(N, samples_per_node)
+    best = np.arange(N) * samples_per_node + vd.argmax(axis=1)
+    lo, hi = node_windows(t_nodes)
+    value, t_w, s_w = sphere_search(vdot, vd.max(axis=1), ts[best], s[best], lo, hi,
+                                    search_rounds, rng)
+    return DecayCheck(vdot=value, t_worst=t_w, s_worst=s_w, alpha=float(alpha),
+                      samples=len(ts))
+
+
+def boundary_state(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scaling: Scaling,
+                   mask: np.ndarray, t: float, s: np.ndarray) -> np.ndarray:
+    """The state x̄(t) + η on the funnel boundary in direction s (a start for a flight)."""
+    s = np.asarray(s, float) / np.linalg.norm(s)
+    pts = funnel_points(ref, Q_hat, Y_hat, scaling, mask, np.array([t]), s[None])
+    return ref.x(np.array([t]))[0] + pts.eta[0]

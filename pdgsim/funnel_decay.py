@@ -1,0 +1,155 @@
+"""The decay condition (3.43) on a plan's funnel, and flights from where it is worst.
+
+:func:`plan_decay_check` runs :func:`guidance.funnel.decay.decay_check` on the funnel stored in a
+plan file (the same scaling as the synthesis). :func:`decay_flights` starts the ``funnel``
+controller on the analytic plant at the worst boundary point of every node window (V = 1 there)
+and records V(t): where the check finds V̇ > 0 the flight leaves the funnel (V > 1), which is
+what the check claims, seen on the plant. :func:`write_decay_figure` draws both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from guidance.funnel.decay import DecayCheck, boundary_state, decay_check
+from guidance.funnel.synthesis import FunnelProblem, funnel_problem
+from pdgsim.controllers.funnel import FunnelController
+from pdgsim.errors import BadInput
+from pdgsim.funnelplan import funnel_settings
+from pdgsim.planfile import Plan
+from pdgsim.plants.analytic import AnalyticPlant
+from pdgsim.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class ScaledFunnel:
+    """A plan's funnel in the synthesis's scaled units, with the problem data it was made on."""
+
+    problem: FunnelProblem
+    Q_hat: np.ndarray
+    Y_hat: np.ndarray
+
+    def boundary_state(self, t: float, s: np.ndarray) -> np.ndarray:
+        """x̄(t) + η with η on the boundary V = 1 in direction s."""
+        fp = self.problem
+        return boundary_state(fp.ref, self.Q_hat, self.Y_hat, fp.scaling, fp.mask, t, s)
+
+
+#: A flight leaves the funnel when V exceeds 1 by more than this (its start is V = 1 to the
+#: accuracy of the reference the controller interpolates, ~1e-4).
+LEAVE_TOL = 1e-3
+
+
+@dataclass(frozen=True)
+class DecayFlight:
+    """A flight of the funnel controller from the worst boundary point of node window ``node``."""
+
+    node: int
+    vdot: float
+    t: np.ndarray
+    V: np.ndarray
+
+    @property
+    def left(self) -> bool:
+        """V rose above 1 (+ :data:`LEAVE_TOL`): the flight left the funnel."""
+        return bool(self.V.max() > 1.0 + LEAVE_TOL)
+
+
+def scaled_funnel(scenario: Scenario, plan: Plan) -> ScaledFunnel:
+    """The plan's Q, Y in the scaled units of :func:`guidance.funnel.synthesis.funnel_problem`."""
+    if not plan.has_funnel:
+        raise BadInput("plan: no funnel (Q, Y, K missing); make one with "
+                       "`pdgsim plan SCENARIO --funnel --out plan.npz`")
+    fp = funnel_problem(plan.t, plan.x, plan.u, scenario.vehicle, scenario.environment,
+                        scenario.constraints, funnel_settings(scenario))
+    m, sc = fp.mask, fp.scaling
+    Y_hat = np.asarray(plan.Y, float)[:, m] / sc.su[m][:, None] / sc.sx[None, :]
+    return ScaledFunnel(problem=fp, Q_hat=sc.q_to_scaled(np.asarray(plan.Q, float)), Y_hat=Y_hat)
+
+
+def plan_decay_check(scenario: Scenario, plan: Plan, samples_per_node: int = 2000,
+                     seed: int | None = None) -> tuple[ScaledFunnel, DecayCheck]:
+    """Decay check (3.43) of the plan's funnel on the nonlinear model.
+
+    Parameters
+    ----------
+    scenario : the plan's scenario (model, ``[funnel]`` settings: α, bounds for the scaling)
+    plan : Plan with a funnel;  samples_per_node : boundary samples per node
+    seed : generator seed (default ``scenario.seed``); draws from ``default_rng([seed, 3])``
+
+    Returns
+    -------
+    (ScaledFunnel, DecayCheck)
+    """
+    if samples_per_node < 1:
+        raise BadInput(f"samples: must be >= 1 (got {samples_per_node})")
+    sf = scaled_funnel(scenario, plan)
+    fp = sf.problem
+    seed = scenario.seed if seed is None else seed
+    check = decay_check(fp.ref, sf.Q_hat, sf.Y_hat, fp.scaling, fp.p,
+                        funnel_settings(scenario).alpha, samples_per_node,
+                        np.random.default_rng([seed, 3]), input_mask=fp.mask)
+    return sf, check
+
+
+def fly_from(scenario: Scenario, plan: Plan, t0: float, x0: np.ndarray,
+             duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """t and V(t) of the funnel controller (law (3.66), no rate limits) on the analytic plant,
+    started in state ``x0`` at time ``t0``, for ``duration`` s or up to t_f (the start sample
+    at least)."""
+    plant = AnalyticPlant(scenario)
+    plant.reset(x0, t0)
+    ctrl = FunnelController(plan, scenario, rate_limits=False)
+    period = 1.0 / scenario.sim.sample_rate_hz
+    t_end = min(t0 + duration, float(plan.t[-1]))
+    ts, Vs = [], []
+    while True:
+        up = ctrl.update(plant.t, plant.state())
+        ts.append(plant.t)
+        Vs.append(up.V)
+        if plant.t >= t_end - 1e-9:
+            break
+        plant.step(up.u, min(period, t_end - plant.t))
+    return np.array(ts), np.array(Vs, float)
+
+
+def decay_flights(scenario: Scenario, plan: Plan, sf: ScaledFunnel, check: DecayCheck,
+                  duration: float = 1.0, only_positive: bool = False) -> list[DecayFlight]:
+    """Flights from the worst boundary point of every node window (or of those with V̇ > 0)."""
+    nodes = np.flatnonzero(check.vdot > 0) if only_positive else np.arange(len(check.vdot))
+    out = []
+    for i in nodes:
+        x0 = sf.boundary_state(check.t_worst[i], check.s_worst[i])
+        t, V = fly_from(scenario, plan, float(check.t_worst[i]), x0, duration)
+        out.append(DecayFlight(node=int(i), vdot=float(check.vdot[i]), t=t, V=V))
+    return out
+
+
+def write_decay_figure(path, plan: Plan, check: DecayCheck, flights: list[DecayFlight],
+                       title: str = "") -> None:
+    """Left: the largest V̇ + αV found on the boundary per node window; right: V(t) of the
+    flights from those points (V = 1: the funnel boundary)."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    a.axhline(0.0, color="k", lw=0.8)
+    a.plot(plan.t, check.vdot + check.alpha, "o-", label="max V̇ + αV (3.43)")
+    a.plot(plan.t, check.vdot, "s--", ms=4, label="max V̇ (invariance)")
+    a.set_xlabel("t (s)")
+    a.set_ylabel("1/s")
+    a.set_title("on the boundary V = 1 (sampled + search)")
+    a.legend()
+    b.axhline(1.0, color="k", lw=0.8)
+    for f in flights:
+        b.plot(f.t, f.V, color="tab:red" if f.left else "tab:blue", lw=1.0)
+    b.set_xlabel("t (s)")
+    b.set_ylabel("V = ηᵀQ⁻¹η")
+    b.set_title("flights from the worst points (red: leaves the funnel)")
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
