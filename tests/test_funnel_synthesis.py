@@ -131,6 +131,20 @@ def test_decay_validity_gives_a_larger_funnel_meeting_the_decay_condition(small_
     assert not res.gamma_valid
 
 
+def test_zero_iterations_return_the_linearisation_funnel_and_say_it_is_not_invariant(small_case):
+    """``funnel.max_iterations = 0``: the γ = 0 funnel of step 2 (the thesis's (4.4) size at
+    N = 30). Its LMIs pass the certificate; its entry is larger than the γ-covered one; the decay
+    check on the nonlinear model finds it violated, and the result says so."""
+    scenario, plan, res_lip = small_case
+    sc = load_scenario(SCENARIO, ["planner.nodes=5", "funnel.max_iterations=0"])
+    res = synthesize_for_plan(plan, sc, verbose=False)
+    assert res.certificate.passed
+    assert len(res.iterations) == 1 and not res.converged and not res.gamma_valid
+    assert np.all(res.gamma == 0.0)
+    assert np.all(res.entry_projection()[1:] > res_lip.entry_projection()[1:])
+    assert res.decay.worst_decay > 0.0
+
+
 def test_unknown_validity_is_one_line_bad_input(capsys, tmp_path):
     from pdgsim.cli import main
 

@@ -62,7 +62,9 @@ class FunnelSettings:
         thesis case 8 rounds raise γ by 15-35 % over 2000 samples per node, more than 4x the
         samples do, and 16 rounds add < 1 %.
     max_iterations : int
-        i_max of Algorithm 1 (the thesis converged after 3).
+        i_max of Algorithm 1 (the thesis converged after 3). 0 returns the γ = 0 funnel of step 2
+        (the linearisation's; on the thesis case the size of (4.4), and not invariant on the
+        nonlinear model: the decay check reports where), for reproducing the thesis's figures.
     w_q0, w_q : float
         Weights of the balanced objective (3.82).
     lambda_w : float
@@ -130,7 +132,7 @@ RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "funnel.zeta_min": (0.0, 1.0, True),
     "funnel.samples_per_node": (1, 1_000_000, False),
     "funnel.gamma_refine_rounds": (0, 1000, False),
-    "funnel.max_iterations": (1, 1000, False),
+    "funnel.max_iterations": (0, 1000, False),
     "funnel.w_q0": (0.0, None, True),
     "funnel.w_q": (0.0, None, False),
     "funnel.lambda_w": (0.0, None, True),

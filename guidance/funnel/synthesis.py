@@ -279,7 +279,13 @@ def synthesize_funnel(
                      w_q=s.w_q, margin=s.lmi_margin, speed_bound=v_bound)
     sol = sdp0.solve(gamma, Qmax_h, solver=inner)
     record(0, sol, fill_ratio(sol.Q[0], Qmax_h[0]), gamma, 0.0, sdp0.size)
-    if s.validity == "decay":
+    cert_mult, final_sdp = mult, sdp
+    if s.max_iterations == 0:
+        say("funnel: max_iterations = 0: returning the gamma = 0 funnel (step 2 of Algorithm 1, "
+            "the linearisation's); the nonlinear channels are not accounted for")
+        last, valid, converged, Qb = sol, False, False, sol.Q
+        cert_mult, final_sdp = None, sdp0
+    elif s.validity == "decay":
         last, gamma, valid, converged, Qb = _decay_search(
             sdp, sol, Qmax_h, ref, A, B, scaling, mult, p, mask, s, seed, inner, say, record)
     else:
@@ -356,7 +362,6 @@ def synthesize_funnel(
                 "the gamma used); the LMIs hold for the gamma used, the invariance is not shown")
 
     final = last
-    final_sdp = sdp
     dist = None
     if s.variant == "robust":
         if disturbance_bounds is None:
@@ -368,7 +373,7 @@ def synthesize_funnel(
                          disturbance=dist, lambda_w=s.lambda_w, margin=s.lmi_margin,
                          speed_bound=v_bound)
         timings["build_robust_s"] = time.perf_counter() - tb
-        final_sdp = rsdp
+        final_sdp, cert_mult = rsdp, mult
         try:
             final = rsdp.solve(gamma, Qmax_h, solver="clarabel")
         except FunnelInfeasible as exc:
@@ -392,7 +397,7 @@ def synthesize_funnel(
 
     def certify(sol: SDPSolution) -> tuple[SDPSolution, Certificate]:
         sol = _shrink_into_bounds(sol, Qmax_h, Rh, v_bound, say)
-        mats = lmi_matrices(t, sol, gamma, Ah, Bh, Rh, Qmax_h, mult, s.alpha,
+        mats = lmi_matrices(t, sol, gamma, Ah, Bh, Rh, Qmax_h, cert_mult, s.alpha,
                             disturbance=dist, lambda_w=s.lambda_w, speed_bound=v_bound)
         return sol, check_certificate(mats, s.certificate_tol)
 
@@ -422,9 +427,14 @@ def synthesize_funnel(
                           np.random.default_rng([seed, 10_000]), input_mask=mask,
                           refine_rounds=s.gamma_refine_rounds).gamma
     timings["posterior_gamma_s"] = time.perf_counter() - tp
-    ratio = np.max(post / np.maximum(gamma, 1e-300)) if np.any(gamma > 0) else float("inf")
-    say(f"funnel: a-posteriori gamma on the final funnel ({4 * s.samples_per_node} fresh samples "
-        f"per node) / gamma used: max {ratio:.3f}")
+    if np.any(gamma > 0):
+        ratio = float(np.max(post / np.maximum(gamma, 1e-300)))
+        say(f"funnel: a-posteriori gamma on the final funnel ({4 * s.samples_per_node} fresh "
+            f"samples per node) / gamma used: max {ratio:.3f}")
+    else:
+        ratio = math.inf
+        say(f"funnel: a-posteriori gamma on the final funnel ({4 * s.samples_per_node} fresh "
+            f"samples per node): max {post.max():.3g} (gamma used: 0)")
     if s.validity == "decay":
         valid = bool(ratio <= 1.0)
     td = time.perf_counter()
