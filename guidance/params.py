@@ -150,6 +150,10 @@ class PlannerSettings:
         w_ν of eq. (3.31), initial value.
     trust_region_weight : float
         W_tr = w_tr I of eq. (3.32), initial value.
+    substeps : int
+        RK4 steps per interval of the FOH discretisation (3.27)-(3.29). The default 2 keeps the
+        defect between an interval integrated from its node and the next node at 4e-5 m on the
+        thesis case (N = 30); at N = 5 it is 0.33 m, and 16 steps bring it to the N = 30 level.
     speed_margin, throttle_rate_margin, gimbal_rate_margin : float
         Room reserved for feedback (funnel, MPC), as fractions in [0, 0.9] of the Table 4.2
         limits: the SCvx subproblem imposes (1 − margin) × ``speed_max`` (3.13),
@@ -165,6 +169,7 @@ class PlannerSettings:
     tolerance: float = 1e-3
     virtual_control_weight: float = 1.0e3
     trust_region_weight: float = 10.0
+    substeps: int = 2
     speed_margin: float = 0.0
     throttle_rate_margin: float = 0.0
     gimbal_rate_margin: float = 0.0

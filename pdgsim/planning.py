@@ -38,6 +38,7 @@ def scvx_settings(scenario: Scenario) -> SCvxSettings:
         tolerance=p.tolerance,
         vc_weight=p.virtual_control_weight,
         tr_weight=p.trust_region_weight,
+        substeps=p.substeps,
     )
 
 

@@ -123,6 +123,7 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "planner.tolerance": (0.0, None, True),
     "planner.virtual_control_weight": (0.0, None, True),
     "planner.trust_region_weight": (0.0, None, True),
+    "planner.substeps": (1, 1000, False),
     "planner.speed_margin": (0.0, MARGIN_MAX, False),
     "planner.throttle_rate_margin": (0.0, MARGIN_MAX, False),
     "planner.gimbal_rate_margin": (0.0, MARGIN_MAX, False),

@@ -10,6 +10,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
+#: Overrides of the small funnel case: N = 5, with the RK4 steps of the discretisation that keep
+#: the plan's node defects at the N = 30 level (the funnel and its flights assume none).
+SMALL = ["planner.nodes=5", "planner.substeps=16"]
 
 
 @pytest.fixture
@@ -37,7 +40,7 @@ def random_states(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndar
 def small_case():
     """(scenario, plan with funnel, FunnelResult) of the thesis case planned with room for the
     feedback (``scenarios/thesis_funnel.toml``: planner margins, Table 4.2 limits) at
-    ``planner.nodes = 5``.
+    ``planner.nodes = 5`` (:data:`SMALL`).
 
     One synthesis per test session, shared by every test file that asks for it: Algorithm 1 at
     N = 5 takes about half a minute on 2 cores (the N = 30 case is ``tools/bench_funnel.py``).
@@ -46,7 +49,7 @@ def small_case():
     from pdgsim.planning import plan_scenario
     from pdgsim.scenario import load_scenario
 
-    scenario = load_scenario(SCENARIOS / "thesis_funnel.toml", ["planner.nodes=5"])
+    scenario = load_scenario(SCENARIOS / "thesis_funnel.toml", SMALL)
     plan = plan_scenario(scenario)
     assert plan.converged
     result = synthesize_for_plan(plan, scenario, verbose=False)

@@ -170,3 +170,22 @@ def test_scvx_is_generic_minimum_time_cart():
     assert 2.0 <= result.trajectory.s < 2.0 * (1 + 2.0 / 20)
     assert np.allclose(result.trajectory.x[-1], [1.0, 0.0], atol=1e-6)
     assert np.max(np.abs(result.trajectory.u)) <= 1.0 + 1e-7
+
+
+def test_more_discretisation_substeps_shrink_the_node_defects():
+    """``planner.substeps``: RK4 steps of the FOH discretisation (3.27)-(3.29). At N = 5 the
+    default 2 leaves a defect of decimetres between an interval integrated finely from its node
+    and the next node; 16 steps bring it below a centimetre."""
+    from guidance.params import model_params
+
+    defects = {}
+    for k in (2, 16):
+        sc = load_scenario("scenarios/thesis_funnel.toml", ["planner.nodes=5",
+                                                            f"planner.substeps={k}"])
+        plan, result = solve_scenario(sc)
+        assert result.converged
+        p = model_params(sc.vehicle, sc.environment)
+        ends = [rk4_foh(plan.x[i], plan.t[i:i + 2], plan.u[i:i + 2], p, substeps=400)[-1]
+                for i in range(len(plan.t) - 1)]
+        defects[k] = float(np.abs(np.array(ends)[:, 1:4] - plan.x[1:, 1:4]).max())
+    assert defects[2] > 0.1 and defects[16] < 0.01
