@@ -2,9 +2,12 @@
 
 :func:`plan_decay_check` runs :func:`guidance.funnel.decay.decay_check` on the funnel stored in a
 plan file (the same scaling as the synthesis). :func:`decay_flights` starts the ``funnel``
-controller on the analytic plant at the worst boundary point of every node window (V = 1 there)
-and records V(t): where the check finds V̇ > 0 the flight leaves the funnel (V > 1), which is
-what the check claims, seen on the plant. :func:`write_decay_figure` draws both.
+controller on the analytic plant on the boundary (V = 1) in the worst direction of every node
+window and records V(t). The worst points tend to lie just before a node time, where the
+interval's Q̇ ends and a flight crosses into the next interval within its first hold; so the
+flights start at the worst time and up to :data:`LEAD_STEPS` × :data:`LEAD_S` before it, and the
+one with the largest V is kept. A flight with V > 1 shows on the plant what V̇ > 0 claims: the
+trajectory leaves the funnel. :func:`write_decay_figure` draws both.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from guidance.funnel.decay import DecayCheck, boundary_state, decay_check
 from guidance.funnel.synthesis import FunnelProblem, funnel_problem
 from pdgsim.controllers.funnel import FunnelController
 from pdgsim.errors import BadInput
+from pdgsim.funnelcheck import plan_law
 from pdgsim.funnelplan import funnel_settings
 from pdgsim.planfile import Plan
 from pdgsim.plants.analytic import AnalyticPlant
@@ -41,6 +45,11 @@ class ScaledFunnel:
         return boundary_state(fp.ref, self.Q_hat, self.Y_hat, fp.scaling, fp.mask, t, s)
 
 
+#: Flights start at t_worst - k · LEAD_S, k = 0 ... LEAD_STEPS (clipped to t_0), on the boundary
+#: in the worst direction; the one with the largest V is kept.
+LEAD_S = 0.1
+LEAD_STEPS = 3
+
 #: A flight leaves the funnel when V exceeds 1 by more than this (its start is V = 1 to the
 #: accuracy of the reference the controller interpolates, ~1e-4).
 LEAVE_TOL = 1e-3
@@ -48,7 +57,8 @@ LEAVE_TOL = 1e-3
 
 @dataclass(frozen=True)
 class DecayFlight:
-    """A flight of the funnel controller from the worst boundary point of node window ``node``."""
+    """A flight of the funnel controller from the boundary in the worst direction of node window
+    ``node`` (largest V̇ ``vdot`` found there), started at ``t[0]``."""
 
     node: int
     vdot: float
@@ -68,9 +78,9 @@ def scaled_funnel(scenario: Scenario, plan: Plan) -> ScaledFunnel:
                        "`pdgsim plan SCENARIO --funnel --out plan.npz`")
     fp = funnel_problem(plan.t, plan.x, plan.u, scenario.vehicle, scenario.environment,
                         scenario.constraints, funnel_settings(scenario))
-    m, sc = fp.mask, fp.scaling
-    Y_hat = np.asarray(plan.Y, float)[:, m] / sc.su[m][:, None] / sc.sx[None, :]
-    return ScaledFunnel(problem=fp, Q_hat=sc.q_to_scaled(np.asarray(plan.Q, float)), Y_hat=Y_hat)
+    sc = fp.scaling
+    return ScaledFunnel(problem=fp, Q_hat=sc.q_to_scaled(np.asarray(plan.Q, float)),
+                        Y_hat=sc.y_to_scaled(np.asarray(plan.Y, float))[:, fp.mask])
 
 
 def plan_decay_check(scenario: Scenario, plan: Plan, samples_per_node: int = 2000,
@@ -79,7 +89,8 @@ def plan_decay_check(scenario: Scenario, plan: Plan, samples_per_node: int = 200
 
     Parameters
     ----------
-    scenario : the plan's scenario (model, ``[funnel]`` settings: α, bounds for the scaling)
+    scenario : the plan's scenario (model, ``[funnel]`` bounds for the scaling); α is the
+        plan's, the decay rate its funnel was made for
     plan : Plan with a funnel;  samples_per_node : boundary samples per node
     seed : generator seed (default ``scenario.seed``); draws from ``default_rng([seed, 3])``
 
@@ -92,8 +103,8 @@ def plan_decay_check(scenario: Scenario, plan: Plan, samples_per_node: int = 200
     sf = scaled_funnel(scenario, plan)
     fp = sf.problem
     seed = scenario.seed if seed is None else seed
-    check = decay_check(fp.ref, sf.Q_hat, sf.Y_hat, fp.scaling, fp.p,
-                        funnel_settings(scenario).alpha, samples_per_node,
+    check = decay_check(fp.ref, sf.Q_hat, sf.Y_hat, fp.scaling, fp.p, float(plan.alpha),
+                        samples_per_node,
                         np.random.default_rng([seed, 3]), input_mask=fp.mask)
     return sf, check
 
@@ -120,13 +131,29 @@ def fly_from(scenario: Scenario, plan: Plan, t0: float, x0: np.ndarray,
 
 
 def decay_flights(scenario: Scenario, plan: Plan, sf: ScaledFunnel, check: DecayCheck,
-                  duration: float = 1.0, only_positive: bool = False) -> list[DecayFlight]:
-    """Flights from the worst boundary point of every node window (or of those with V̇ > 0)."""
+                  duration: float = 1.0, only_positive: bool = False,
+                  lead_steps: int = LEAD_STEPS) -> list[DecayFlight]:
+    """Flights from the boundary in the worst direction of every node window (or of those with
+    V̇ > 0), the one with the largest V of the starts at t_worst - k LEAD_S, k ≤ ``lead_steps``
+    (module docstring).
+
+    The flights track the controller's reference, which carries the plan's defects at the
+    nodes (the end of an interval integrated from its node against the next node: 4e-5 m on
+    the thesis case at N = 30, 0.33 m at N = 5); where the defect is of the size of the funnel
+    a flight crossing a node can leave a funnel that meets (3.43).
+    """
     nodes = np.flatnonzero(check.vdot > 0) if only_positive else np.arange(len(check.vdot))
+    ref, ref_law = sf.problem.ref, plan_law(plan, scenario).reference
     out = []
     for i in nodes:
-        x0 = sf.boundary_state(check.t_worst[i], check.s_worst[i])
-        t, V = fly_from(scenario, plan, float(check.t_worst[i]), x0, duration)
+        runs = []
+        for k in range(lead_steps + 1):
+            t0 = max(float(check.t_worst[i]) - k * LEAD_S, float(plan.t[0]))
+            # η of the check about the controller's own reference (V = 1 exactly there)
+            x0 = (sf.boundary_state(t0, check.s_worst[i]) - ref.x(np.array([t0]))[0]
+                  + ref_law.x(np.array([t0]))[0])
+            runs.append(fly_from(scenario, plan, t0, x0, duration))
+        t, V = max(runs, key=lambda r: r[1].max())
         out.append(DecayFlight(node=int(i), vdot=float(check.vdot[i]), t=t, V=V))
     return out
 
@@ -134,7 +161,7 @@ def decay_flights(scenario: Scenario, plan: Plan, sf: ScaledFunnel, check: Decay
 def write_decay_figure(path, plan: Plan, check: DecayCheck, flights: list[DecayFlight],
                        title: str = "") -> None:
     """Left: the largest V̇ + αV found on the boundary per node window; right: V(t) of the
-    flights from those points (V = 1: the funnel boundary)."""
+    flights of :func:`decay_flights` (V = 1: the funnel boundary)."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
     a.axhline(0.0, color="k", lw=0.8)
     a.plot(plan.t, check.vdot + check.alpha, "o-", label="max V̇ + αV (3.43)")
@@ -148,7 +175,7 @@ def write_decay_figure(path, plan: Plan, check: DecayCheck, flights: list[DecayF
         b.plot(f.t, f.V, color="tab:red" if f.left else "tab:blue", lw=1.0)
     b.set_xlabel("t (s)")
     b.set_ylabel("V = ηᵀQ⁻¹η")
-    b.set_title("flights from the worst points (red: leaves the funnel)")
+    b.set_title("flights from the boundary, worst directions (red: leaves the funnel)")
     if title:
         fig.suptitle(title)
     fig.savefig(path, dpi=120)

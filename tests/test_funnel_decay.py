@@ -71,7 +71,7 @@ def test_certified_funnel_meets_the_decay_condition_on_the_nonlinear_model(small
     flights = decay_flights(scenario, plan, sf, dc, duration=1.0)
     assert len(flights) == len(plan.t)
     for fl in flights:
-        assert fl.V[0] == pytest.approx(1.0, abs=2e-3)
+        assert fl.V[0] == pytest.approx(1.0, abs=1e-6)
         assert not fl.left
     write_decay_figure(tmp_path / "decay.png", plan, dc, flights)
     assert (tmp_path / "decay.png").stat().st_size > 10_000
@@ -93,6 +93,6 @@ def test_linear_only_funnel_is_left_where_the_check_finds_vdot_positive(small_ca
     assert not dc.invariant
     flights = decay_flights(scenario, plan0, sf, dc, duration=1.0, only_positive=True)
     for fl in flights:
-        assert fl.V[0] == pytest.approx(1.0, abs=2e-3)
+        assert fl.V[0] == pytest.approx(1.0, abs=1e-6)
     assert any(fl.left for fl in flights)
     assert max(fl.V.max() for fl in flights) > 1.01

@@ -18,6 +18,8 @@ from pdgsim.planfile import load_plan, save_plan
 from pdgsim.planning import plan_scenario
 from pdgsim.scenario import load_scenario
 
+from .conftest import SMALL
+
 SCENARIO = "scenarios/thesis_funnel.toml"
 
 
@@ -122,7 +124,7 @@ def test_decay_validity_gives_a_larger_funnel_meeting_the_decay_condition(small_
     (3.43) on the nonlinear model. Its entry is larger than the γ-covered one in every group,
     its LMIs pass the certificate, and the fresh decay check of the result holds."""
     scenario, plan, res_lip = small_case
-    sc = load_scenario(SCENARIO, ["planner.nodes=5", 'funnel.validity="decay"'])
+    sc = load_scenario(SCENARIO, [*SMALL, 'funnel.validity="decay"'])
     res = synthesize_for_plan(plan, sc, verbose=False)
     assert res.certificate.passed and res.converged
     assert res.decay.worst_decay <= 0.0
@@ -131,12 +133,34 @@ def test_decay_validity_gives_a_larger_funnel_meeting_the_decay_condition(small_
     assert not res.gamma_valid
 
 
+def test_decay_validity_returns_the_gamma_zero_funnel_when_it_meets_the_check(small_case,
+                                                                            monkeypatch):
+    """When the γ = 0 funnel already meets the decay check, it is returned, certified with its
+    own (channel-free) LMIs. The check is replaced by one that always passes, as it would on a
+    mildly nonlinear problem."""
+    import guidance.funnel.synthesis as synthesis
+    from guidance.funnel.decay import DecayCheck
+
+    def passing(ref, Q_hat, Y_hat, scaling, p, alpha, samples_per_node, rng, **kw):
+        N = len(Q_hat)
+        return DecayCheck(vdot=np.full(N, -1.0), t_worst=ref.t_nodes.copy(),
+                          s_worst=np.eye(13)[np.zeros(N, int)], alpha=alpha,
+                          samples=N * samples_per_node)
+
+    monkeypatch.setattr(synthesis, "decay_check", passing)
+    scenario, plan, _res = small_case
+    sc = load_scenario(SCENARIO, [*SMALL, 'funnel.validity="decay"'])
+    res = synthesize_for_plan(plan, sc, verbose=False)
+    assert len(res.iterations) == 1 and np.all(res.gamma == 0.0)
+    assert res.certificate.passed and res.converged
+
+
 def test_zero_iterations_return_the_linearisation_funnel_and_say_it_is_not_invariant(small_case):
     """``funnel.max_iterations = 0``: the γ = 0 funnel of step 2 (the thesis's (4.4) size at
     N = 30). Its LMIs pass the certificate; its entry is larger than the γ-covered one; the decay
     check on the nonlinear model finds it violated, and the result says so."""
     scenario, plan, res_lip = small_case
-    sc = load_scenario(SCENARIO, ["planner.nodes=5", "funnel.max_iterations=0"])
+    sc = load_scenario(SCENARIO, [*SMALL, "funnel.max_iterations=0"])
     res = synthesize_for_plan(plan, sc, verbose=False)
     assert res.certificate.passed
     assert len(res.iterations) == 1 and not res.converged and not res.gamma_valid

@@ -40,6 +40,9 @@ from pdgsim.planfile import load_plan
 from pdgsim.plants import PLANTS
 from pdgsim.scenario import loads_scenario
 
+#: Largest ``--samples`` with ``--decay`` (per node; the bound of ``funnel.samples_per_node``).
+MAX_DECAY_SAMPLES = 1_000_000
+
 #: Stream of the start sampler: ``default_rng([seed, START_STREAM])`` (runs use [seed, i]).
 START_STREAM = 77
 
@@ -54,10 +57,10 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("plan", metavar="PLAN.npz", help="plan file with a funnel")
     ap.add_argument("--samples", type=int, help="number of runs (default 100; with --decay "
                     "boundary samples per node, default 2000)")
-    ap.add_argument("--scale", type=float, default=0.95,
+    ap.add_argument("--scale", type=float,
                     help="starts on SCALE x the entry boundary (default 0.95)")
     ap.add_argument("--disturbed", action="store_true", help="thesis eq. (4.5) disturbances")
-    ap.add_argument("--plant", default="analytic", help=f"one of: {', '.join(PLANTS)}")
+    ap.add_argument("--plant", help=f"one of: {', '.join(PLANTS)} (default analytic)")
     ap.add_argument("--seed", type=int, help="master seed (default: the plan scenario's)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="override a key of the plan's scenario for the flight, repeatable")
@@ -90,12 +93,13 @@ def decay_study(args: argparse.Namespace, plan, scenario) -> int:
     print(f"decay check (3.43) of {args.plan} (N = {len(plan.t)}, {args.samples} boundary "
           f"samples per node + search, alpha = {dc.alpha:g})")
     print(f"  {describe_decay(dc)}")
-    print("  node   t (s)   max Vdot+aV   max Vdot   max V of the flight (1 s)")
+    print("  node   t (s)   max Vdot+aV   max Vdot   flight from t (s)   its max V (1 s)")
     for fl in flights:
         print(f"  {fl.node:4d} {dc.t_worst[fl.node]:7.2f} {fl.vdot + dc.alpha:+13.4f} "
-              f"{fl.vdot:+10.4f} {fl.V.max():10.4f}")
+              f"{fl.vdot:+10.4f} {fl.t[0]:19.2f} {fl.V.max():17.4f}")
     left = [fl.node for fl in flights if fl.left]
-    print(f"  flights leaving the funnel (V > 1 + {LEAVE_TOL:g}): {len(left)} / {len(flights)}")
+    print(f"  flights leaving the funnel (V > 1 + {LEAVE_TOL:g}): {len(left)} / {len(flights)} "
+          f"(node windows with V̇ > 0: {int(np.sum(dc.vdot > 0))})")
     if args.plots:
         out = Path(args.plots)
         try:
@@ -119,6 +123,17 @@ def decay_study(args: argparse.Namespace, plan, scenario) -> int:
 
 def study(args: argparse.Namespace) -> int:
     """Run the study of parsed ``args``; raises BadInput on bad input."""
+    if args.decay:
+        for opt, value in (("--plant", args.plant), ("--scale", args.scale),
+                           ("--disturbed", args.disturbed or None)):
+            if value is not None:
+                raise BadInput(f"{opt}: does not apply with --decay (it flies the analytic plant "
+                               "without disturbances, from the funnel boundary)")
+        if args.samples is not None and args.samples > MAX_DECAY_SAMPLES:
+            raise BadInput(f"--samples: at most {MAX_DECAY_SAMPLES} boundary samples per node "
+                           f"with --decay (got {args.samples})")
+    args.plant = args.plant or "analytic"
+    args.scale = 0.95 if args.scale is None else args.scale
     if args.samples is None:
         args.samples = 2000 if args.decay else 100
     if args.samples < 1:

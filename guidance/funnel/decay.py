@@ -10,8 +10,9 @@ multiplier relaxation: at points η of the boundary V = ηᵀQ⁻¹η = 1 with t
 with Q(t), Y(t) linear between nodes (Q̇ of the interval). The 1-level set is invariant where
 V̇ ≤ 0 on it, and (3.43) holds there where V̇ + α ≤ 0. The check samples each node's window as
 the γ estimate does (:mod:`guidance.funnel.lipschitz`) and searches on from the worst sample of
-every node; a positive maximum is a point where a trajectory leaves the funnel (a flight from
-it shows V > 1). Like the sampled γ (3.72) it is evidence, not a proof.
+every node; a positive maximum is a point where the trajectory through it leaves the funnel
+(:mod:`pdgsim.funnel_decay` flies from there). Like the sampled γ (3.72) it is evidence, not a
+proof, and on the boundary only.
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ class DecayCheck:
 
     @property
     def invariant(self) -> bool:
-        """V̇ ≤ 0 at every boundary point found: no sampled trajectory leaves the funnel."""
+        """V̇ ≤ 0 at every boundary point found (no trajectory through them leaves the funnel)."""
         return self.worst_vdot <= 0.0
 
 
@@ -89,9 +90,14 @@ def boundary_vdot(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, sca
 
 def decay_check(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scaling: Scaling,
                 p: ModelParams, alpha: float, samples_per_node: int, rng: np.random.Generator,
-                input_mask: np.ndarray | None = None, search_rounds: int = 12,
+                input_mask: np.ndarray | None = None, search_rounds: int = 12, seeds: int = 4,
                 chunk: int = 20000) -> DecayCheck:
     """Largest V̇ on the funnel boundary per node window, by sampling and local search.
+
+    The result is a lower bound of the true maximum: on the γ = 0 funnel of the thesis case,
+    other seeds give +0.58 to +0.80 1/s for the largest V̇, on the funnel of
+    ``validity = "decay"`` -0.064 to -0.068. The worst points tend to lie just before a node time, where Q̇ of the
+    interval ends (Q(t) is linear between nodes).
 
     Parameters
     ----------
@@ -99,8 +105,8 @@ def decay_check(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scali
     scaling : state/input scaling;  p : model parameters;  alpha : decay rate α of (3.43)
     samples_per_node : boundary samples per node;  rng : seeded generator
     input_mask : (6,) bool, the inputs the funnel controls (default all)
-    search_rounds : rounds of :func:`~guidance.funnel.lipschitz.sphere_search` from the worst
-        sample of every node
+    search_rounds : rounds of :func:`~guidance.funnel.lipschitz.sphere_search` from the
+        ``seeds`` worst samples of every node
 
     Returns
     -------
@@ -118,11 +124,14 @@ def decay_check(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scali
     s /= np.linalg.norm(s, axis=1, keepdims=True)
     vd = np.concatenate([vdot(ts[a:a + chunk], s[a:a + chunk])
                          for a in range(0, len(ts), chunk)]).reshape(N, samples_per_node)
-    best = np.arange(N) * samples_per_node + vd.argmax(axis=1)
-    lo, hi = node_windows(t_nodes)
-    value, t_w, s_w = sphere_search(vdot, vd.max(axis=1), ts[best], s[best], lo, hi,
+    k = min(seeds, samples_per_node)
+    top = np.argsort(vd, axis=1)[:, -k:]  # (N, k) the k worst samples of every node
+    best = (np.arange(N)[:, None] * samples_per_node + top).ravel()
+    lo, hi = (np.repeat(w, k) for w in node_windows(t_nodes))
+    value, t_w, s_w = sphere_search(vdot, vd.ravel()[best], ts[best], s[best], lo, hi,
                                     search_rounds, rng)
-    return DecayCheck(vdot=value, t_worst=t_w, s_worst=s_w, alpha=float(alpha),
+    j = value.reshape(N, k).argmax(axis=1) + np.arange(N) * k  # the best seed of every node
+    return DecayCheck(vdot=value[j], t_worst=t_w[j], s_worst=s_w[j], alpha=float(alpha),
                       samples=len(ts))
 
 

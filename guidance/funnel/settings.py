@@ -46,7 +46,7 @@ class FunnelSettings:
         funnel boundary (:mod:`guidance.funnel.decay`); γ = c γ̂ with γ̂ sampled on the γ = 0
         funnel and the smallest c found by bisection over ``max_iterations`` solves. Both
         rest on sampling; the second drops the sector bound's worst case and gives a larger
-        funnel (thesis case: r 34-39 m against 20-23 m).
+        funnel (thesis case: r 32-37 m against 20-23 m).
     alpha : float
         Decay rate α of eq. (3.43).
     kappa_tol : float

@@ -76,7 +76,8 @@ class FunnelResult:
     node and output group of the multiplier structure (``multipliers``: their names)
     Q_max, R_max : feasible ellipsoids (3.59), (3.62)
     iterations : table rows;  converged : validity ``"lipschitz"``: κ ≥ κ_tol reached with a
-    valid γ; ``"decay"``: a funnel meeting the decay check found
+    valid γ; ``"decay"``: a funnel met the decay check in the search, and the returned one meets
+    it again at the fresh boundary samples of ``decay``
     gamma_valid : γ re-sampled on the returned funnel does not exceed the γ used (validity
     ``"lipschitz"``: the iteration's samples; ``"decay"``: the a-posteriori samples)
     certificate : LMI check of the final solve;  gamma_posterior : (N, n_o) γ re-estimated on the
@@ -286,8 +287,11 @@ def synthesize_funnel(
         last, valid, converged, Qb = sol, False, False, sol.Q
         cert_mult, final_sdp = None, sdp0
     elif s.validity == "decay":
-        last, gamma, valid, converged, Qb = _decay_search(
+        last, gamma, converged = _decay_search(
             sdp, sol, Qmax_h, ref, A, B, scaling, mult, p, mask, s, seed, inner, say, record)
+        Qb = sol.Q
+        if last is sol:  # the γ = 0 funnel met the check: its LMIs are the channel-free ones
+            cert_mult, final_sdp = None, sdp0
     else:
         # Sampling region (Q_max,1, Y_max,1) = (Q_0, Y_0) as in Algorithm 1.
         Qb, Yb = sol.Q.copy(), sol.Y.copy()
@@ -435,12 +439,14 @@ def synthesize_funnel(
         ratio = math.inf
         say(f"funnel: a-posteriori gamma on the final funnel ({4 * s.samples_per_node} fresh "
             f"samples per node): max {post.max():.3g} (gamma used: 0)")
-    if s.validity == "decay":
-        valid = bool(ratio <= 1.0)
     td = time.perf_counter()
     decay = decay_check(ref, final.Q, final.Y, scaling, p, s.alpha, 4 * s.samples_per_node,
                         np.random.default_rng([seed, 10_001]), input_mask=mask)
     timings["decay_check_s"] = time.perf_counter() - td
+    if s.validity == "decay":
+        # the verdicts on the funnel returned: γ covers it? (3.43) at fresh boundary points?
+        valid = bool(ratio <= 1.0)
+        converged = converged and decay.worst_decay <= 0.0
     say(f"funnel: decay check (3.43) on the nonlinear model ({4 * s.samples_per_node} fresh "
         f"boundary samples per node + search): {describe_decay(decay)}")
     return FunnelResult(
@@ -453,9 +459,9 @@ def synthesize_funnel(
 def describe_decay(dc: DecayCheck) -> str:
     """One line on a decay check: the largest V̇ + αV found on the boundary and where."""
     i = int(np.argmax(dc.vdot))
-    verdict = ("(3.43) holds at every point found" if dc.worst_decay <= 0.0 else
-               "invariant, (3.43) violated" if dc.invariant else
-               "NOT invariant: trajectories leave the funnel there")
+    verdict = ("(3.43) holds at every boundary point found" if dc.worst_decay <= 0.0 else
+               "V̇ ≤ 0 but (3.43) violated at boundary points found" if dc.invariant else
+               "NOT invariant: V̇ > 0 at boundary points found")
     return (f"max V̇ + αV = {dc.worst_decay:+.3f} 1/s, V̇ = {dc.worst_vdot:+.3f} at "
             f"t = {dc.t_worst[i]:.2f} s; {verdict}")
 
@@ -463,20 +469,23 @@ def describe_decay(dc: DecayCheck) -> str:
 def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: DenseReference,
                   A: np.ndarray, B: np.ndarray, scaling: Scaling, mult: Multipliers,
                   p: ModelParams, mask: np.ndarray, s: FunnelSettings, seed: int, inner: str,
-                  say: Callable[[str], None], record: Callable):
+                  say: Callable[[str], None],
+                  record: Callable) -> tuple[SDPSolution, np.ndarray, bool]:
     """Validity ``"decay"``: the smallest multiple c γ̂ of the sampled γ whose funnel meets (3.43).
 
     γ̂ is the Lipschitz estimate (3.72) on the region of Algorithm 1, the γ = 0 funnel with its
     gain. Every iteration solves (3.77) with γ = c γ̂ and checks the decay condition on the
     nonlinear model (:func:`~guidance.funnel.decay.decay_check`); c is bisected from 1/2 (up by
-    doubling while no funnel meets it). The sector bound of γ̂ charges every sample with the
-    worst direction of the channel term; the check asks only that the Lyapunov function decay at
-    rate α on the funnel boundary, the property the multiplier exists to ensure (3.48).
+    doubling while no funnel meets it), so i_max solves bracket the smallest c to 2^-i_max.
+    The sector bound of γ̂ charges every sample with the worst direction of the channel term;
+    the check asks only that the Lyapunov function decay at rate α on the funnel boundary, the
+    property the multiplier exists to ensure (3.48).
 
     Returns
     -------
-    (sol, gamma, valid, converged, Qb) : the funnel of the smallest c that met the check (else
-    the last one), its γ, whether it met the check, the same, the sampling region
+    (sol, gamma, found) : the funnel of the smallest c that met the check and its γ (``sol0``
+    and zeros when the γ = 0 funnel meets it); when none did, the one closest to meeting it
+    (the smallest max V̇ + αV among the solves with status Solved, else among all), found False
     """
     def check(sol: SDPSolution) -> DecayCheck:
         return decay_check(ref, sol.Q, sol.Y, scaling, p, s.alpha, s.samples_per_node,
@@ -485,7 +494,7 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
     dc = check(sol0)
     say(f"funnel: iteration 0: decay check: {describe_decay(dc)}")
     if dc.worst_decay <= 0.0:
-        return sol0, np.zeros((len(sol0.Q), len(mult.E))), True, True, sol0.Q
+        return sol0, np.zeros((len(sol0.Q), len(mult.E))), True
     tg = time.perf_counter()
     say(f"funnel: sampling gamma on the gamma = 0 funnel ({s.samples_per_node} samples x "
         f"{len(sol0.Q)} nodes) ...")
@@ -494,15 +503,16 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
                            refine_rounds=s.gamma_refine_rounds).gamma
     g_time = time.perf_counter() - tg
     lo, hi, c = 0.0, math.inf, 0.5
-    best, last = None, None
+    best = None
+    tried: list[tuple[bool, float, SDPSolution, np.ndarray]] = []
     for it in range(1, s.max_iterations + 1):
         say(f"funnel: iteration {it}: gamma = {c:.4g} x sampled, solving SDP ...")
         try:
             sol = sdp.solve(c * g_hat, Qmax_h, solver=inner)
-        except FunnelSolveFailed as exc:
-            if last is None:
+        except (FunnelSolveFailed, FunnelInfeasible) as exc:
+            if not tried:
                 raise
-            say(f"funnel: iteration {it}: {exc}; keeping iteration {it - 1}")
+            say(f"funnel: iteration {it}: {exc}; keeping the iterations before")
             break
         tc = time.perf_counter()
         dc = check(sol)
@@ -510,16 +520,18 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
                g_time + time.perf_counter() - tc)
         g_time = 0.0
         say(f"funnel: iteration {it}: decay check: {describe_decay(dc)}")
-        last = (sol, c * g_hat)
+        tried.append((sol.status == "Solved", dc.worst_decay, sol, c * g_hat))
         if dc.worst_decay <= 0.0:
             best, hi = (sol, c * g_hat), c
         else:
             lo = c
         c = 0.5 * (lo + hi) if math.isfinite(hi) else 2.0 * c
-    if best is None:
-        say("funnel: WARNING: no funnel met the decay check; returning the last one")
-        return *last, False, False, sol0.Q
-    return *best, True, True, sol0.Q
+    if best is not None:
+        return *best, True
+    _clean, worst, sol, gamma = min(tried, key=lambda r: (not r[0], r[1]))
+    say(f"funnel: WARNING: no funnel met the decay check; returning the closest (max V̇ + αV "
+        f"{worst:+.3f})")
+    return sol, gamma, False
 
 
 def _shrink_into_bounds(sol: SDPSolution, q_max: np.ndarray, r_max: np.ndarray,
