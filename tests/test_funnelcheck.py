@@ -166,3 +166,25 @@ def test_tool_runs_and_rejects_a_plan_without_funnel(small_case, tmp_path, capsy
     assert data["summary"]["invariant"] == sum(r["invariant"] for r in data["runs"])
     assert tool.main([str(good), "--set", "sim.no_such_key=1"]) == 2
     assert "no_such_key" in capsys.readouterr().err
+
+
+def test_tool_decay_mode_prints_the_check_and_rejects_options_it_ignores(small_case, tmp_path,
+                                                                          capsys):
+    _, plan, _ = small_case
+    tool = _tool()
+    good = tmp_path / "funnel.npz"
+    save_plan(plan, good)
+    out_json = tmp_path / "decay.json"
+    assert tool.main([str(good), "--decay", "--samples", "200", "--plots", str(tmp_path),
+                      "--json", str(out_json)]) == 0
+    text = capsys.readouterr().out
+    assert "(3.43) holds at every boundary point found" in text
+    assert "flights leaving the funnel (V > 1 + 0.001): 0 / 5" in text
+    data = json.loads(out_json.read_text())
+    assert data["invariant"] and len(data["nodes"]) == 5
+    assert (tmp_path / "funnel_decay.png").stat().st_size > 10_000
+    for extra in (["--plant", "mujoco"], ["--disturbed"], ["--scale", "0.5"],
+                  ["--samples", "10000000"]):
+        assert tool.main([str(good), "--decay", *extra]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("funnel_study: error: --")
