@@ -123,7 +123,7 @@ def test_decay_validity_gives_a_larger_funnel_meeting_the_decay_condition(small_
     """``funnel.validity = "decay"``: the smallest multiple of the sampled γ whose funnel meets
     (3.43) on the nonlinear model. Its entry is larger than the γ-covered one in every group,
     its LMIs pass the certificate, and the fresh decay check of the result holds."""
-    scenario, plan, res_lip = small_case
+    _scenario, plan, res_lip = small_case
     sc = load_scenario(SCENARIO, [*SMALL, 'funnel.validity="decay"'])
     res = synthesize_for_plan(plan, sc, verbose=False)
     assert res.certificate.passed and res.converged
@@ -138,7 +138,7 @@ def test_decay_validity_returns_the_gamma_zero_funnel_when_it_meets_the_check(sm
     """When the γ = 0 funnel already meets the decay check, it is returned, certified with its
     own (channel-free) LMIs. The check is replaced by one that always passes, as it would on a
     mildly nonlinear problem."""
-    import guidance.funnel.synthesis as synthesis
+    from guidance.funnel import synthesis
     from guidance.funnel.decay import DecayCheck
 
     def passing(ref, Q_hat, Y_hat, scaling, p, alpha, samples_per_node, rng, **kw):
@@ -148,7 +148,7 @@ def test_decay_validity_returns_the_gamma_zero_funnel_when_it_meets_the_check(sm
                           samples=N * samples_per_node)
 
     monkeypatch.setattr(synthesis, "decay_check", passing)
-    scenario, plan, _res = small_case
+    _scenario, plan, _res = small_case
     sc = load_scenario(SCENARIO, [*SMALL, 'funnel.validity="decay"'])
     res = synthesize_for_plan(plan, sc, verbose=False)
     assert len(res.iterations) == 1 and np.all(res.gamma == 0.0)
@@ -159,7 +159,7 @@ def test_zero_iterations_return_the_linearisation_funnel_and_say_it_is_not_invar
     """``funnel.max_iterations = 0``: the γ = 0 funnel of step 2 (the thesis's (4.4) size at
     N = 30). Its LMIs pass the certificate; its entry is larger than the γ-covered one; the decay
     check on the nonlinear model finds it violated, and the result says so."""
-    scenario, plan, res_lip = small_case
+    _scenario, plan, res_lip = small_case
     sc = load_scenario(SCENARIO, [*SMALL, "funnel.max_iterations=0"])
     res = synthesize_for_plan(plan, sc, verbose=False)
     assert res.certificate.passed

@@ -23,7 +23,10 @@ import numpy as np
 
 from guidance.dynamics import dynamics
 from guidance.funnel.lipschitz import (
-    funnel_points, node_windows, sample_times, sphere_search,
+    funnel_points,
+    node_windows,
+    sample_times,
+    sphere_search,
 )
 from guidance.funnel.reference import DenseReference
 from guidance.funnel.scaling import Scaling
@@ -95,9 +98,9 @@ def decay_check(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scali
     """Largest V̇ on the funnel boundary per node window, by sampling and local search.
 
     The result is a lower bound of the true maximum: on the γ = 0 funnel of the thesis case,
-    other seeds give +0.58 to +0.80 1/s for the largest V̇, on the funnel of
-    ``validity = "decay"`` -0.064 to -0.068. The worst points tend to lie just before a node time, where Q̇ of the
-    interval ends (Q(t) is linear between nodes).
+    seeds 0-2 give +0.79 to +0.87 1/s for the largest V̇, on the funnel of
+    ``validity = "decay"`` -0.062 to -0.068. The worst points tend to lie just before a node
+    time, where Q̇ of the interval ends (Q(t) is linear between nodes).
 
     Parameters
     ----------
@@ -122,8 +125,8 @@ def decay_check(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scali
     ts = sample_times(t_nodes, samples_per_node, rng).ravel()
     s = rng.standard_normal((len(ts), n))
     s /= np.linalg.norm(s, axis=1, keepdims=True)
-    vd = np.concatenate([vdot(ts[a:a + chunk], s[a:a + chunk])
-                         for a in range(0, len(ts), chunk)]).reshape(N, samples_per_node)
+    vd = np.concatenate([vdot(ts[a:a + chunk], s[a:a + chunk]) for a in range(0, len(ts), chunk)])
+    vd = vd.reshape(N, samples_per_node)
     k = min(seeds, samples_per_node)
     top = np.argsort(vd, axis=1)[:, -k:]  # (N, k) the k worst samples of every node
     best = (np.arange(N)[:, None] * samples_per_node + top).ravel()

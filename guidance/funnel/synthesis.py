@@ -293,77 +293,8 @@ def synthesize_funnel(
         if last is sol:  # the γ = 0 funnel met the check: its LMIs are the channel-free ones
             cert_mult, final_sdp = None, sdp0
     else:
-        # Sampling region (Q_max,1, Y_max,1) = (Q_0, Y_0) as in Algorithm 1.
-        Qb, Yb = sol.Q.copy(), sol.Y.copy()
-        converged = False
-        last, valid, gamma_next = sol, False, None
-        last_valid = None  # (sol, gamma) of the latest iteration whose γ covers its own funnel
-        for it in range(1, s.max_iterations + 1):
-            tg = time.perf_counter()
-            if gamma_next is None:
-                say(f"funnel: iteration {it}: sampling gamma ({s.samples_per_node} samples x {N} "
-                    "nodes) ...")
-                # common random numbers: the same times and unit-ball directions every iteration,
-                # so γ on the region and γ on the new funnel differ only through Q and K
-                est = estimate_gamma(ref, Qb, Yb, A, B, scaling, mult, p, s.samples_per_node,
-                                     np.random.default_rng([seed, 1]), input_mask=mask,
-                                     refine_rounds=s.gamma_refine_rounds)
-                gamma_it, residual = est.gamma, f"|v| max {est.residual_max:.1e}"
-            else:
-                gamma_it, residual = gamma_next, "damped update"
-            g_time = time.perf_counter() - tg
-            per_group = ", ".join(f"{name} {g:.3g}" for name, g in zip(mult.outputs, gamma_it.max(0)))
-            say(f"funnel: iteration {it}: gamma max {per_group} ({residual}), solving SDP ...")
-            try:
-                sol = sdp.solve(gamma_it, Qmax_h, solver=inner)
-            except FunnelSolveFailed as exc:
-                if it == 1:
-                    raise
-                say(f"funnel: iteration {it}: {exc}; keeping iteration {it - 1}")
-                break
-            kappa = fill_ratio(sol.Q[0], Qb[0])
-            gamma = gamma_it
-            last = sol
-            # validity: γ re-sampled on the new funnel with its own gain must not exceed γ used
-            post = estimate_gamma(ref, sol.Q, sol.Y, A, B, scaling, mult, p, s.samples_per_node,
-                                  np.random.default_rng([seed, 1]), input_mask=mask,
-                                  refine_rounds=s.gamma_refine_rounds).gamma
-            g_time = time.perf_counter() - tg - sol.solve_time_s
-            record(it, sol, kappa, gamma, g_time)
-            ratio = post / np.maximum(gamma, 1e-300)
-            valid = bool(np.all(ratio <= 1.0))
-            say(f"funnel: iteration {it}: gamma on the new funnel / gamma used: max "
-                f"{ratio.max():.3f}, min {ratio.min():.3f} ({'valid' if valid else 'NOT valid'})")
-            if valid:
-                last_valid = (sol, gamma)
-            if valid and kappa >= s.kappa_tol:
-                converged = True
-                break
-            if not valid:
-                # The funnel left the sampled region. The plain fixed-point step (next γ = γ on
-                # this funnel) oscillates: the funnel size scales about as 1/γ and γ about as the
-                # size. The geometric mean of γ used and γ re-sampled converges in a step or two;
-                # GAMMA_STEP_MARGIN lands the fixed point on the valid side. After such a step Qb
-                # is the previous funnel, so κ compares two successive funnels (≈ 1): converged
-                # then means valid.
-                gamma_next = np.sqrt(gamma * np.maximum(post, 1e-300)) * GAMMA_STEP_MARGIN
-                if it == s.max_iterations - 1:
-                    # the last solve: never below the γ used or re-sampled, so that the funnel
-                    # returned (smaller where γ grew) is covered by its γ
-                    gamma_next = np.maximum(gamma, post) * GAMMA_STEP_MARGIN
-                Qb, Yb = sol.Q.copy(), sol.Y.copy()
-                continue
-            gamma_next = None
-            zeta = contraction(kappa, s.zeta_min, s.width)
-            say(f"funnel: kappa {kappa:.3f} < {s.kappa_tol}: contracting the region by zeta = {zeta:.3f}")
-            Qb, Yb = zeta * Qb, zeta * Yb
-        if not valid and last_valid is not None:
-            say("funnel: the last iteration's gamma does not cover its funnel; returning the latest "
-                "valid iteration")
-            last, gamma, valid = *last_valid, True
-        elif not valid:
-            say("funnel: WARNING: no iteration's gamma covers its own funnel (re-sampled gamma above "
-                "the gamma used); the LMIs hold for the gamma used, the invariance is not shown")
+        last, gamma, valid, converged, Qb = _lipschitz_iteration(
+            sdp, sol, Qmax_h, ref, A, B, scaling, mult, p, mask, s, seed, inner, say, record)
 
     final = last
     dist = None
@@ -464,6 +395,93 @@ def describe_decay(dc: DecayCheck) -> str:
                "NOT invariant: V̇ > 0 at boundary points found")
     return (f"max V̇ + αV = {dc.worst_decay:+.3f} 1/s, V̇ = {dc.worst_vdot:+.3f} at "
             f"t = {dc.t_worst[i]:.2f} s; {verdict}")
+
+
+def _lipschitz_iteration(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray,
+                         ref: DenseReference, A: np.ndarray, B: np.ndarray, scaling: Scaling,
+                         mult: Multipliers, p: ModelParams, mask: np.ndarray, s: FunnelSettings,
+                         seed: int, inner: str, say: Callable[[str], None], record: Callable):
+    """Validity ``"lipschitz"``: step 3 of Algorithm 1 from the γ = 0 solution ``sol0``.
+
+    Returns
+    -------
+    (sol, gamma, valid, converged, Qb) : the funnel returned (the latest whose γ covers it, else
+    the last), its γ, whether γ covers it, κ ≥ κ_tol with a valid γ, the last sampling region
+    """
+    N = len(sol0.Q)
+    # Sampling region (Q_max,1, Y_max,1) = (Q_0, Y_0) as in Algorithm 1.
+    Qb, Yb = sol0.Q.copy(), sol0.Y.copy()
+    converged = False
+    last, valid, gamma_next = sol0, False, None
+    last_valid = None  # (sol, gamma) of the latest iteration whose γ covers its own funnel
+    for it in range(1, s.max_iterations + 1):
+        tg = time.perf_counter()
+        if gamma_next is None:
+            say(f"funnel: iteration {it}: sampling gamma ({s.samples_per_node} samples x {N} "
+                "nodes) ...")
+            # common random numbers: the same times and unit-ball directions every iteration,
+            # so γ on the region and γ on the new funnel differ only through Q and K
+            est = estimate_gamma(ref, Qb, Yb, A, B, scaling, mult, p, s.samples_per_node,
+                                 np.random.default_rng([seed, 1]), input_mask=mask,
+                                 refine_rounds=s.gamma_refine_rounds)
+            gamma_it, residual = est.gamma, f"|v| max {est.residual_max:.1e}"
+        else:
+            gamma_it, residual = gamma_next, "damped update"
+        g_time = time.perf_counter() - tg
+        per_group = ", ".join(f"{name} {g:.3g}" for name, g in zip(mult.outputs, gamma_it.max(0)))
+        say(f"funnel: iteration {it}: gamma max {per_group} ({residual}), solving SDP ...")
+        try:
+            sol = sdp.solve(gamma_it, Qmax_h, solver=inner)
+        except FunnelSolveFailed as exc:
+            if it == 1:
+                raise
+            say(f"funnel: iteration {it}: {exc}; keeping iteration {it - 1}")
+            break
+        kappa = fill_ratio(sol.Q[0], Qb[0])
+        gamma = gamma_it
+        last = sol
+        # validity: γ re-sampled on the new funnel with its own gain must not exceed γ used
+        post = estimate_gamma(ref, sol.Q, sol.Y, A, B, scaling, mult, p, s.samples_per_node,
+                              np.random.default_rng([seed, 1]), input_mask=mask,
+                              refine_rounds=s.gamma_refine_rounds).gamma
+        g_time = time.perf_counter() - tg - sol.solve_time_s
+        record(it, sol, kappa, gamma, g_time)
+        ratio = post / np.maximum(gamma, 1e-300)
+        valid = bool(np.all(ratio <= 1.0))
+        say(f"funnel: iteration {it}: gamma on the new funnel / gamma used: max "
+            f"{ratio.max():.3f}, min {ratio.min():.3f} ({'valid' if valid else 'NOT valid'})")
+        if valid:
+            last_valid = (sol, gamma)
+        if valid and kappa >= s.kappa_tol:
+            converged = True
+            break
+        if not valid:
+            # The funnel left the sampled region. The plain fixed-point step (next γ = γ on
+            # this funnel) oscillates: the funnel size scales about as 1/γ and γ about as the
+            # size. The geometric mean of γ used and γ re-sampled converges in a step or two;
+            # GAMMA_STEP_MARGIN lands the fixed point on the valid side. After such a step Qb
+            # is the previous funnel, so κ compares two successive funnels (≈ 1): converged
+            # then means valid.
+            gamma_next = np.sqrt(gamma * np.maximum(post, 1e-300)) * GAMMA_STEP_MARGIN
+            if it == s.max_iterations - 1:
+                # the last solve: never below the γ used or re-sampled, so that the funnel
+                # returned (smaller where γ grew) is covered by its γ
+                gamma_next = np.maximum(gamma, post) * GAMMA_STEP_MARGIN
+            Qb, Yb = sol.Q.copy(), sol.Y.copy()
+            continue
+        gamma_next = None
+        zeta = contraction(kappa, s.zeta_min, s.width)
+        say(f"funnel: kappa {kappa:.3f} < {s.kappa_tol}: contracting the region by "
+            f"zeta = {zeta:.3f}")
+        Qb, Yb = zeta * Qb, zeta * Yb
+    if not valid and last_valid is not None:
+        say("funnel: the last iteration's gamma does not cover its funnel; returning the latest "
+            "valid iteration")
+        last, gamma, valid = *last_valid, True
+    elif not valid:
+        say("funnel: WARNING: no iteration's gamma covers its own funnel (re-sampled gamma above "
+            "the gamma used); the LMIs hold for the gamma used, the invariance is not shown")
+    return last, gamma, valid, converged, Qb
 
 
 def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: DenseReference,
