@@ -24,7 +24,7 @@ from guidance.funnel.decay import DecayCheck, boundary_state, decay_check
 from guidance.funnel.synthesis import FunnelProblem, funnel_problem
 from pdgsim.controllers.funnel import FunnelController
 from pdgsim.errors import BadInput
-from pdgsim.funnelcheck import plan_law
+from pdgsim.funnelcheck import plan_law, require_funnel
 from pdgsim.funnelplan import funnel_settings
 from pdgsim.planfile import Plan
 from pdgsim.plants.analytic import AnalyticPlant
@@ -50,8 +50,8 @@ class ScaledFunnel:
 LEAD_S = 0.1
 LEAD_STEPS = 3
 
-#: A flight leaves the funnel when V exceeds 1 by more than this (its start is V = 1 to the
-#: accuracy of the reference the controller interpolates, ~1e-4).
+#: A flight leaves the funnel when V exceeds 1 by more than this (it starts at V = 1 about the
+#: controller's own reference, to round-off).
 LEAVE_TOL = 1e-3
 
 
@@ -73,9 +73,7 @@ class DecayFlight:
 
 def scaled_funnel(scenario: Scenario, plan: Plan) -> ScaledFunnel:
     """The plan's Q, Y in the scaled units of :func:`guidance.funnel.synthesis.funnel_problem`."""
-    if not plan.has_funnel:
-        raise BadInput("plan: no funnel (Q, Y, K missing); make one with "
-                       "`pdgsim plan SCENARIO --funnel --out plan.npz`")
+    require_funnel(plan)
     fp = funnel_problem(plan.t, plan.x, plan.u, scenario.vehicle, scenario.environment,
                         scenario.constraints, funnel_settings(scenario))
     sc = fp.scaling

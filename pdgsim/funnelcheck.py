@@ -72,7 +72,8 @@ def violation_tolerances(scenario: Scenario) -> dict[str, float]:
     return out
 
 
-def _require_funnel(plan: Plan) -> None:
+def require_funnel(plan: Plan) -> None:
+    """BadInput unless the plan has a funnel."""
     if not plan.has_funnel:
         raise BadInput("plan: no funnel (Q, Y, K missing); make one with "
                        "`pdgsim plan SCENARIO --funnel --out plan.npz`")
@@ -93,7 +94,7 @@ def boundary_states(plan: Plan, count: int, rng: np.random.Generator,
     -------
     ndarray (count, 13)
     """
-    _require_funnel(plan)
+    require_funnel(plan)
     if count < 1:
         raise BadInput(f"samples: must be >= 1 (got {count})")
     if not scale > 0.0:
@@ -107,7 +108,7 @@ def boundary_states(plan: Plan, count: int, rng: np.random.Generator,
 def plan_law(plan: Plan, scenario: Scenario) -> FunnelLaw:
     """The law (3.66) of the plan's funnel, as the ``funnel`` controller builds it (reference
     x̄(t) integrated under FOH control, Q and Y linear between nodes)."""
-    _require_funnel(plan)
+    require_funnel(plan)
     p = model_params(scenario.vehicle, scenario.environment)
     return funnel_law(plan.t, plan.x, plan.u, plan.Q, plan.Y, p)
 
@@ -430,7 +431,7 @@ def fly_funnel(
     -------
     FunnelMonteCarlo
     """
-    _require_funnel(plan)
+    require_funnel(plan)
     x0s = np.atleast_2d(np.asarray(x0s, float))
     if x0s.ndim != 2 or x0s.shape[1] != NX:
         raise BadInput(f"x0s: expected shape (n, {NX}), got {x0s.shape}")
