@@ -156,7 +156,7 @@ def test_decay_validity_returns_the_gamma_zero_funnel_when_it_meets_the_check(sm
 
 
 def test_zero_iterations_return_the_linearisation_funnel_and_say_it_is_not_invariant(small_case):
-    """``funnel.max_iterations = 0``: the γ = 0 funnel of step 2 (the thesis's (4.4) size at
+    """``funnel.max_iterations = 0``: the γ = 0 funnel of step 2 (close to the thesis's (4.4) at
     N = 30). Its LMIs pass the certificate; its entry is larger than the γ-covered one; the decay
     check on the nonlinear model finds it violated, and the result says so."""
     _scenario, plan, res_lip = small_case

@@ -63,8 +63,9 @@ class FunnelSettings:
         samples do, and 16 rounds add < 1 %.
     max_iterations : int
         i_max of Algorithm 1 (the thesis converged after 3). 0 returns the γ = 0 funnel of step 2
-        (the linearisation's; on the thesis case the size of (4.4), and not invariant on the
-        nonlinear model: the decay check reports where), for reproducing the thesis's figures.
+        (the linearisation's; on the thesis case 84-100 % of (4.4) per group, and not invariant
+        on the nonlinear model: the decay check reports where), for reproducing the thesis's
+        figures.
     w_q0, w_q : float
         Weights of the balanced objective (3.82).
     lambda_w : float
