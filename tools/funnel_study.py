@@ -17,9 +17,10 @@ plan and its funnel stay as they are).
 
 ``--decay`` replaces the Monte Carlo by the decay check (3.43) of the funnel on the nonlinear
 model (:mod:`pdgsim.funnel_decay`, ``--samples`` boundary samples per node, default 2000 then)
-and one flight from the worst boundary point of every node window; it prints the largest
-V̇ + αV and V̇ per node and the largest V of each flight, ``--plots DIR`` writes
-``funnel_decay.png``. Exit 0 when done (whatever the numbers say), 2 on bad input (one line).
+and flights of the funnel controller on the analytic plant from the boundary in the worst
+direction of every node window (:func:`pdgsim.funnel_decay.decay_flights`: started at the worst
+time and up to 0.3 s before it); it prints the largest V̇ + αV and V̇ per node and the largest V
+of each window's flight, ``--plots DIR`` writes ``funnel_decay.png``. Exit 0 when done (whatever the numbers say), 2 on bad input (one line).
 """
 
 from __future__ import annotations

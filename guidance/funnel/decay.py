@@ -83,8 +83,8 @@ def boundary_vdot(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, sca
     """
     t_nodes = ref.t_nodes
     pts = funnel_points(ref, Q_hat, Y_hat, scaling, mask, tt, ss)
-    eta_dot = (dynamics(ref.x(tt) + pts.eta, ref.u(tt) + pts.xi, p)
-               - dynamics(ref.x(tt), ref.u(tt), p)) / scaling.sx
+    xr, ur = ref.x(tt), ref.u(tt)
+    eta_dot = (dynamics(xr + pts.eta, ur + pts.xi, p) - dynamics(xr, ur, p)) / scaling.sx
     k = np.clip(np.searchsorted(t_nodes, tt, side="right") - 1, 0, len(t_nodes) - 2)
     q_dot = (Q_hat[k + 1] - Q_hat[k]) / np.diff(t_nodes)[k, None, None]
     g = pts.p_eta_h
