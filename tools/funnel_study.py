@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -87,6 +88,17 @@ def _study_json(mc: FunnelMonteCarlo, plan_path: str, figures: list[Path]) -> di
     }
 
 
+def _write_plots(args: argparse.Namespace, write: Callable[[], list[Path]]) -> list[Path]:
+    """Run ``write`` (figures into ``--plots``), print the paths; OSError → BadInput."""
+    try:
+        figures = write()
+    except OSError as exc:
+        raise BadInput(f"--plots: {args.plots}: cannot write ({exc.strerror or exc})") from None
+    for p in figures:
+        print(f"figure: {p}")
+    return figures
+
+
 def decay_study(args: argparse.Namespace, plan, scenario) -> int:
     """``--decay``: the decay check and the flights from the worst boundary points."""
     sf, dc = plan_decay_check(scenario, plan, samples_per_node=args.samples, seed=args.seed)
@@ -102,14 +114,14 @@ def decay_study(args: argparse.Namespace, plan, scenario) -> int:
     print(f"  flights leaving the funnel (V > 1 + {LEAVE_TOL:g}): {len(left)} / {len(flights)} "
           f"(node windows with V̇ > 0: {int(np.sum(dc.vdot > 0))})")
     if args.plots:
-        out = Path(args.plots)
-        try:
+        def write() -> list[Path]:
+            out = Path(args.plots)
             out.mkdir(parents=True, exist_ok=True)
             write_decay_figure(out / "funnel_decay.png", plan, dc, flights,
                                title=f"decay check (3.43): {Path(args.plan).name}")
-        except OSError as exc:
-            raise BadInput(f"--plots: {args.plots}: cannot write ({exc.strerror or exc})") from None
-        print(f"figure: {out / 'funnel_decay.png'}")
+            return [out / "funnel_decay.png"]
+
+        _write_plots(args, write)
     if args.json:
         Path(args.json).write_text(json.dumps({
             "plan": args.plan, "alpha": dc.alpha, "samples_per_node": args.samples,
@@ -174,12 +186,7 @@ def study(args: argparse.Namespace) -> int:
     print(mc.summary().format())
     figures: list[Path] = []
     if args.plots:
-        try:
-            figures = write_funnel_figures(mc, args.plots)
-        except OSError as exc:
-            raise BadInput(f"--plots: {args.plots}: cannot write ({exc.strerror or exc})") from None
-        for p in figures:
-            print(f"figure: {p}")
+        figures = _write_plots(args, lambda: write_funnel_figures(mc, args.plots))
     if args.json:
         Path(args.json).write_text(json.dumps(_study_json(mc, args.plan, figures), indent=1))
         print(f"json: {args.json}")
