@@ -21,10 +21,10 @@ from guidance.funnel.feasible import InfeasibleReference
 from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed
 from guidance.funnel.settings import MULTIPLIERS, SOLVERS, VALIDITY, VARIANTS, FunnelSettings
 from guidance.funnel.synthesis import FunnelResult, format_projection, synthesize_funnel
-from pdgsim.disturbance import disturbance_bounds
 from pdgsim.errors import BadInput, JobFailed
-from pdgsim.planfile import Plan
-from pdgsim.scenario import Scenario
+from pdgsim.files.planfile import Plan
+from pdgsim.files.scenario import Scenario
+from pdgsim.simulation.disturbance import disturbance_bounds
 
 
 def funnel_settings(scenario: Scenario) -> FunnelSettings:

@@ -1,6 +1,6 @@
 """Run metrics: thesis landing criterion (§4.5), constraint violations (§3.3), touchdown, fuel.
 
-Everything here works on a decoded run log (:class:`pdgsim.replay.RunLog`) or on plain arrays,
+Everything here works on a decoded run log (:class:`pdgsim.files.runlog.RunLog`) or on plain arrays,
 so the same numbers come out of a live run and of a log read back later.
 """
 
@@ -14,8 +14,8 @@ import numpy as np
 
 from guidance.attitude import tilt_angle
 from guidance.params import Constraints, Vehicle
-from pdgsim.replay import RunLog
-from pdgsim.scenario import Scenario, loads_scenario
+from pdgsim.files.runlog import RunLog
+from pdgsim.files.scenario import Scenario, loads_scenario
 
 #: Thesis §4.5 success thresholds.
 POSITION_TOL_M = 4.0

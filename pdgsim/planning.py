@@ -2,15 +2,15 @@
 
 ``plan_scenario(scenario)`` builds the landing problem of :mod:`guidance.landing` from the
 scenario's sections, runs SCvx (:mod:`guidance.scvx`) with the scenario's planner settings and
-returns a :class:`pdgsim.planfile.Plan`.
+returns a :class:`pdgsim.files.planfile.Plan`.
 """
 
 from __future__ import annotations
 
 from guidance.landing import LandingProblem, landing_problem
 from guidance.scvx import SCvxResult, SCvxSettings, scvx
-from pdgsim.planfile import Plan
-from pdgsim.scenario import Scenario, to_toml
+from pdgsim.files.planfile import Plan
+from pdgsim.files.scenario import Scenario, to_toml
 
 
 def scenario_problem(scenario: Scenario) -> LandingProblem:

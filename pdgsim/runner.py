@@ -3,7 +3,7 @@
 At every sample t_k = t_0 + k / ``sim.sample_rate_hz`` the runner reads the plant state, asks the
 controller for a control, and holds it until the next sample (the plant takes as many internal
 steps as it needs inside one :meth:`Plant.step` call). The plan's final time t_f and the stop time
-are extra samples (the hold before each is shortened), so every plant is sampled exactly at t_f. Everything is logged through :class:`pdgsim.log.RunLogger`.
+are extra samples (the hold before each is shortened), so every plant is sampled exactly at t_f. Everything is logged through :class:`pdgsim.files.log.RunLogger`.
 
 A run ends (``/pdg/events`` ``{"event": "end", "reason": ...}``) with one of the reasons
 
@@ -33,12 +33,12 @@ import numpy as np
 from guidance.dynamics import NX
 from pdgsim.controllers import make_controller
 from pdgsim.controllers.base import Controller
-from pdgsim.disturbance import DisturbanceSchedule, sample_disturbances
-from pdgsim.log import RunLogger, jsonable
-from pdgsim.planfile import Plan
-from pdgsim.plants import make_plant
-from pdgsim.plants.base import Plant
-from pdgsim.scenario import Scenario, to_toml
+from pdgsim.files.log import RunLogger, jsonable
+from pdgsim.files.planfile import Plan
+from pdgsim.files.scenario import Scenario, to_toml
+from pdgsim.simulation.disturbance import DisturbanceSchedule, sample_disturbances
+from pdgsim.simulation.plants import make_plant
+from pdgsim.simulation.plants.base import Plant
 
 #: Vehicle body drawn in Foxglove (m); the thesis stage is 3.66 m in diameter.
 _BODY_LENGTH, _BODY_DIAMETER = 40.0, 3.66
@@ -129,7 +129,7 @@ def simulate(
     plan : Plan
         Reference; its final time ends the run.
     controller, plant
-        Built with :func:`pdgsim.controllers.make_controller` / :func:`pdgsim.plants.make_plant`.
+        Built with :func:`pdgsim.controllers.make_controller` / :func:`pdgsim.simulation.plants.make_plant`.
     logger : RunLogger, optional
         Where to log; ``None`` logs nothing.
     x0 : ndarray (13,), optional
@@ -276,7 +276,7 @@ def run_scenario(
         What to fly.
     controller, plant : str
         Names for :func:`~pdgsim.controllers.make_controller` and
-        :func:`~pdgsim.plants.make_plant`.
+        :func:`~pdgsim.simulation.plants.make_plant`.
     out : path or None
         Run log; ``None`` runs without logging.
     run_index : int

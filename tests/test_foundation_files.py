@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from guidance.foh import foh
-from pdgsim.planfile import Plan, PlanFileError, load_plan, save_plan
+from pdgsim.files.planfile import Plan, PlanFileError, load_plan, save_plan
 
 
 def _plan(n: int = 5, funnel: bool = False) -> Plan:

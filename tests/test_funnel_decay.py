@@ -1,5 +1,5 @@
 """The decay condition (3.43) checked on the nonlinear model (:mod:`guidance.funnel.decay`,
-:mod:`pdgsim.funnel_decay`), against finite differences of V along the closed loop and against
+:mod:`pdgsim.studies.funnel_decay`), against finite differences of V along the closed loop and against
 flights of the funnel controller on the analytic plant, on the small thesis funnel
 (``small_case``, N = 5)."""
 
@@ -15,8 +15,13 @@ from guidance.funnel.decay import boundary_vdot
 from guidance.funnel.lipschitz import interpolate_nodes
 from guidance.funnel.lmi import FunnelSDP
 from guidance.funnel.synthesis import physical_funnel
-from pdgsim.funnel_decay import decay_flights, plan_decay_check, scaled_funnel, write_decay_figure
 from pdgsim.funnelplan import funnel_settings
+from pdgsim.studies.funnel_decay import (
+    decay_flights,
+    plan_decay_check,
+    scaled_funnel,
+    write_decay_figure,
+)
 
 
 def test_boundary_vdot_matches_finite_differences_of_V(small_case):

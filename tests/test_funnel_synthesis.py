@@ -13,10 +13,10 @@ import pytest
 
 from pdgsim.controllers import make_controller
 from pdgsim.errors import JobFailed
+from pdgsim.files.planfile import load_plan, save_plan
+from pdgsim.files.scenario import load_scenario
 from pdgsim.funnelplan import add_funnel, synthesize_for_plan
-from pdgsim.planfile import load_plan, save_plan
 from pdgsim.planning import plan_scenario
-from pdgsim.scenario import load_scenario
 
 from .conftest import SMALL
 

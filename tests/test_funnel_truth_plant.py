@@ -19,12 +19,12 @@ import pytest
 
 from guidance.control.funnel_feedback import saturate
 from pdgsim.controllers import make_controller
+from pdgsim.files.scenario import load_scenario, loads_scenario
 from pdgsim.funnelplan import synthesize_for_plan, with_funnel
 from pdgsim.metrics import landing_check
 from pdgsim.planning import plan_scenario
-from pdgsim.plants import make_plant
 from pdgsim.runner import simulate
-from pdgsim.scenario import load_scenario, loads_scenario
+from pdgsim.simulation.plants import make_plant
 
 SCENARIO = "scenarios/thesis.toml"
 #: Fly with the controller applying the (3.17) rate limits to its command, as the plant will.

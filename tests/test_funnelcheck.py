@@ -1,4 +1,4 @@
-"""Funnel invariance checked by simulation (:mod:`pdgsim.funnelcheck`), its figures and the
+"""Funnel invariance checked by simulation (:mod:`pdgsim.studies.funnelcheck`), its figures and the
 ``tools/funnel_study.py`` tool, on the small thesis funnel (``small_case`` of conftest, N = 5).
 
 The 100-run N = 30 study of the issue is the tool's job (``tools/funnel_study.py PLAN.npz``);
@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 
 from pdgsim.errors import BadInput
-from pdgsim.funnel_figures import write_funnel_figures
-from pdgsim.funnelcheck import boundary_states, fly_funnel, funnel_band
+from pdgsim.files.planfile import save_plan
+from pdgsim.files.runlog import read_run
 from pdgsim.metrics import run_metrics
-from pdgsim.planfile import save_plan
-from pdgsim.replay import read_run
 from pdgsim.runner import run_scenario
+from pdgsim.studies.funnel_figures import write_funnel_figures
+from pdgsim.studies.funnelcheck import boundary_states, fly_funnel, funnel_band
 
 from .conftest import ROOT
 

@@ -1,4 +1,4 @@
-"""Physics tests of the MuJoCo truth plant (pdgsim.plants.mujoco_plant).
+"""Physics tests of the MuJoCo truth plant (pdgsim.simulation.plants.mujoco_plant).
 
 MuJoCo integrates the rigid body; these tests hold it against closed-form results and against an
 independent RK4 integration of the analytic model (guidance.dynamics.dynamics, eqs. 3.9 / 4.5)
@@ -17,13 +17,13 @@ import pytest
 from guidance.attitude import dcm_body_from_inertial
 from guidance.dynamics import aerodynamic_force, dynamics
 from guidance.params import model_params
-from pdgsim.disturbance import DisturbanceSchedule
 from pdgsim.errors import BadInput
-from pdgsim.plants.actuators import ActuatorLimits, Actuators
-from pdgsim.plants.base import Plant
-from pdgsim.plants.mujoco_plant import MujocoPlant
-from pdgsim.scenario import ScenarioError, load_scenario, loads_scenario, to_toml
-from pdgsim.wind import WindField, WindSettings
+from pdgsim.files.scenario import ScenarioError, load_scenario, loads_scenario, to_toml
+from pdgsim.simulation.disturbance import DisturbanceSchedule
+from pdgsim.simulation.plants.actuators import ActuatorLimits, Actuators
+from pdgsim.simulation.plants.base import Plant
+from pdgsim.simulation.plants.mujoco_plant import MujocoPlant
+from pdgsim.simulation.wind import WindField, WindSettings
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 THESIS = SCENARIOS / "thesis.toml"
@@ -447,7 +447,7 @@ def test_thesis_plan_open_loop_on_both_plants():
     """The done criterion of the issue: ≤ 0.5 m, ≤ 0.5°, final masses within 1 kg."""
     planning = pytest.importorskip("pdgsim.planning")
     from pdgsim.controllers.open_loop import OpenLoopController
-    from pdgsim.plants.analytic import AnalyticPlant
+    from pdgsim.simulation.plants.analytic import AnalyticPlant
 
     s = load_scenario(THESIS, [CONST_J])
     plan = planning.plan_scenario(s)

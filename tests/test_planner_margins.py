@@ -21,8 +21,8 @@ from guidance.landing import constraint_violations, landing_problem, planning_co
 from guidance.params import Constraints
 from guidance.scvx import scvx
 from pdgsim.controllers import make_controller
+from pdgsim.files.scenario import ScenarioError, load_scenario, loads_scenario, to_toml
 from pdgsim.planning import scenario_problem, scvx_settings, solve_scenario
-from pdgsim.scenario import ScenarioError, load_scenario, loads_scenario, to_toml
 from tests.conftest import SCENARIOS
 
 MARGINS = ["planner.speed_margin=0.1", "planner.throttle_rate_margin=0.25",

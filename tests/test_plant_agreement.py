@@ -14,14 +14,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pdgsim.planfile import Plan
-from pdgsim.replay import RunLog, read_run
+from pdgsim.files.planfile import Plan
+from pdgsim.files.runlog import RunLog, read_run
+from pdgsim.files.scenario import Scenario, load_scenario
 from pdgsim.runner import run_scenario
-from pdgsim.scenario import Scenario, load_scenario
 from tests.conftest import SCENARIOS
 
 pytest.importorskip("mujoco")
-pytest.importorskip("pdgsim.plants.mujoco_plant")
+pytest.importorskip("pdgsim.simulation.plants.mujoco_plant")
 
 SAME_PHYSICS = ["plant.scale_inertia_with_mass=false"]
 

@@ -11,9 +11,9 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from pdgsim.cli import main
+from pdgsim.files.planfile import Plan, save_plan
+from pdgsim.files.scenario import load_scenario, to_toml
 from pdgsim.metrics import constraint_violations, landing_check
-from pdgsim.planfile import Plan, save_plan
-from pdgsim.scenario import load_scenario, to_toml
 from tests.conftest import SCENARIOS
 from tests.test_runner import hand_plan
 
@@ -171,10 +171,10 @@ def test_funnel_topic_and_v_figure(plans, tmp_path, capsys) -> None:
     from dataclasses import replace
 
     from pdgsim.controllers.open_loop import OpenLoopController
-    from pdgsim.log import RunLogger
-    from pdgsim.planfile import load_plan
-    from pdgsim.plants.analytic import AnalyticPlant
+    from pdgsim.files.log import RunLogger
+    from pdgsim.files.planfile import load_plan
     from pdgsim.runner import run_metadata, simulate
+    from pdgsim.simulation.plants.analytic import AnalyticPlant
 
     s = load_scenario(THESIS)
     plan = load_plan(plans["miss"])

@@ -15,13 +15,13 @@ from guidance.params import model_params
 from pdgsim.controllers import CONTROLLER_NAMES, CONTROLLERS, make_controller
 from pdgsim.controllers.base import ControlUpdate
 from pdgsim.controllers.open_loop import OpenLoopController, foh_hold_mean
-from pdgsim.disturbance import DisturbanceSchedule
 from pdgsim.errors import BadInput
-from pdgsim.planfile import Plan
-from pdgsim.plants import make_plant
-from pdgsim.plants.analytic import AnalyticPlant
+from pdgsim.files.planfile import Plan
+from pdgsim.files.scenario import Scenario, load_scenario, to_toml
 from pdgsim.runner import run_rng, run_scenario, simulate
-from pdgsim.scenario import Scenario, load_scenario, to_toml
+from pdgsim.simulation.disturbance import DisturbanceSchedule
+from pdgsim.simulation.plants import make_plant
+from pdgsim.simulation.plants.analytic import AnalyticPlant
 from tests.conftest import SCENARIOS
 
 
@@ -235,8 +235,8 @@ def test_registries_reject_unknown_names(thesis: Scenario, plan: Plan, tmp_path)
 
 
 def test_run_i_draws_its_disturbances_from_default_rng_seed_i(thesis: Scenario, plan: Plan) -> None:
-    from pdgsim.disturbance import sample_disturbances
     from pdgsim.runner import disturbance_for
+    from pdgsim.simulation.disturbance import sample_disturbances
 
     s = dataclasses.replace(thesis, seed=21, disturbance=dataclasses.replace(
         thesis.disturbance, enabled=True))

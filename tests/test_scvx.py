@@ -17,8 +17,8 @@ from guidance.conic import NONNEG, ZERO, ConicProgram
 from guidance.integrate import rk4_foh
 from guidance.landing import constraint_tolerances, constraint_violations
 from guidance.scvx import Scaling, SCvxSettings, Trajectory, Variables, scvx
+from pdgsim.files.scenario import load_scenario
 from pdgsim.planning import random_initial_condition, scenario_problem, solve_scenario
-from pdgsim.scenario import load_scenario
 
 SCEN = "scenarios/{}.toml"
 

@@ -21,11 +21,11 @@ from pathlib import Path
 
 from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed
 from guidance.funnel.synthesis import format_projection, synthesize_funnel
-from pdgsim.disturbance import disturbance_bounds
+from pdgsim.files.planfile import save_plan
+from pdgsim.files.scenario import load_scenario
 from pdgsim.funnelplan import funnel_settings, with_funnel
-from pdgsim.planfile import save_plan
 from pdgsim.planning import plan_scenario
-from pdgsim.scenario import load_scenario
+from pdgsim.simulation.disturbance import disturbance_bounds
 
 
 def _stats(values: list[float]) -> str:

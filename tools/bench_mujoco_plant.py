@@ -16,10 +16,10 @@ import mujoco
 import numpy as np
 
 from pdgsim.controllers.open_loop import OpenLoopController
-from pdgsim.planfile import load_plan
-from pdgsim.plants.analytic import AnalyticPlant
-from pdgsim.plants.mujoco_plant import MujocoPlant
-from pdgsim.scenario import load_scenario
+from pdgsim.files.planfile import load_plan
+from pdgsim.files.scenario import load_scenario
+from pdgsim.simulation.plants.analytic import AnalyticPlant
+from pdgsim.simulation.plants.mujoco_plant import MujocoPlant
 
 
 def holds(plan, scenario) -> list[tuple[np.ndarray, float]]:

@@ -19,8 +19,8 @@ import numpy as np
 
 from guidance.integrate import rk4_foh
 from guidance.landing import constraint_tolerances, constraint_violations
+from pdgsim.files.scenario import load_scenario
 from pdgsim.planning import FAMILIES, random_initial_condition, scenario_problem, solve_scenario
-from pdgsim.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 

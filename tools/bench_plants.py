@@ -17,9 +17,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from pdgsim.planfile import load_plan
+from pdgsim.files.planfile import load_plan
+from pdgsim.files.scenario import load_scenario
 from pdgsim.runner import run_scenario
-from pdgsim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -12,13 +12,13 @@ landed (§4.5), constraint violations by name (any excess above round-off counts
 tilt, miss distance min / median / max, wall time. The scenario is the one stored in the plan;
 ``--set`` overrides its keys for the flight (e.g. ``control.rate_limits=true``, ``sim.*``; the
 plan and its funnel stay as they are).
-``--plots DIR`` writes the V(t) and state-grid figures (:mod:`pdgsim.funnel_figures`),
+``--plots DIR`` writes the V(t) and state-grid figures (:mod:`pdgsim.studies.funnel_figures`),
 ``--json OUT`` the summary and per-run values.
 
 ``--decay`` replaces the Monte Carlo by the decay check (3.43) of the funnel on the nonlinear
-model (:mod:`pdgsim.funnel_decay`, ``--samples`` boundary samples per node, default 2000 then)
+model (:mod:`pdgsim.studies.funnel_decay`, ``--samples`` boundary samples per node, default 2000 then)
 and flights of the funnel controller on the analytic plant from the boundary in the worst
-direction of every node window (:func:`pdgsim.funnel_decay.decay_flights`: started at the worst
+direction of every node window (:func:`pdgsim.studies.funnel_decay.decay_flights`: started at the worst
 time and up to 0.3 s before it); it prints the largest V̇ + αV and V̇ per node and the largest V
 of each window's flight, ``--plots DIR`` writes ``funnel_decay.png``. Exit 0 when done (whatever the numbers say), 2 on bad input (one line).
 """
@@ -35,12 +35,17 @@ import numpy as np
 
 from guidance.funnel.synthesis import describe_decay
 from pdgsim.errors import BadInput
-from pdgsim.funnel_decay import LEAVE_TOL, decay_flights, plan_decay_check, write_decay_figure
-from pdgsim.funnel_figures import write_funnel_figures
-from pdgsim.funnelcheck import FunnelMonteCarlo, boundary_states, fly_funnel
-from pdgsim.planfile import load_plan
-from pdgsim.plants import PLANTS
-from pdgsim.scenario import loads_scenario
+from pdgsim.files.planfile import load_plan
+from pdgsim.files.scenario import loads_scenario
+from pdgsim.simulation.plants import PLANTS
+from pdgsim.studies.funnel_decay import (
+    LEAVE_TOL,
+    decay_flights,
+    plan_decay_check,
+    write_decay_figure,
+)
+from pdgsim.studies.funnel_figures import write_funnel_figures
+from pdgsim.studies.funnelcheck import FunnelMonteCarlo, boundary_states, fly_funnel
 
 #: Largest ``--samples`` with ``--decay`` (per node; the bound of ``funnel.samples_per_node``).
 MAX_DECAY_SAMPLES = 1_000_000

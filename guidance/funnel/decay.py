@@ -11,7 +11,7 @@ with Q(t), Y(t) linear between nodes (Q̇ of the interval). The 1-level set is i
 V̇ ≤ 0 on it, and (3.43) holds there where V̇ + α ≤ 0. The check samples each node's window as
 the γ estimate does (:mod:`guidance.funnel.lipschitz`) and searches on from the worst sample of
 every node; a positive maximum is a point where the trajectory through it leaves the funnel
-(:mod:`pdgsim.funnel_decay` flies from there). Like the sampled γ (3.72) it is evidence, not a
+(:mod:`pdgsim.studies.funnel_decay` flies from there). Like the sampled γ (3.72) it is evidence, not a
 proof, and on the boundary only.
 """
 

@@ -29,9 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pdgsim.planfile import save_plan
+    from pdgsim.files.planfile import save_plan
+    from pdgsim.files.scenario import load_scenario
     from pdgsim.planning import solve_scenario
-    from pdgsim.scenario import load_scenario
 
     out = Path(args.out)
     if not out.parent.exists():

@@ -30,8 +30,8 @@ def _fmt(v: object) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pdgsim.files.runlog import read_run
     from pdgsim.metrics import run_metrics
-    from pdgsim.replay import read_run
 
     log = read_run(args.run_log)
     if "run" not in log.metadata or "scenario" not in log.run:
@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise BadInput(f"{args.run_log}: {exc}") from None
     if args.plots:
-        from pdgsim.figures import write_figures
+        from pdgsim.studies.figures import write_figures
 
         try:
             metrics["figures"] = [str(p) for p in write_figures(log, args.plots)]

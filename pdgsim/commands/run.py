@@ -18,9 +18,9 @@ import numpy as np
 from pdgsim.cli import add_scenario_arguments
 from pdgsim.controllers import CONTROLLER_NAMES, CONTROLLERS
 from pdgsim.errors import BadInput, JobFailed
-from pdgsim.planfile import Plan, load_plan
-from pdgsim.plants import PLANTS
-from pdgsim.scenario import Scenario, load_scenario
+from pdgsim.files.planfile import Plan, load_plan
+from pdgsim.files.scenario import Scenario, load_scenario
+from pdgsim.simulation.plants import PLANTS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -86,8 +86,8 @@ def run(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     plan = _plan(args, scenario)
 
+    from pdgsim.files.runlog import read_run
     from pdgsim.metrics import run_metrics
-    from pdgsim.replay import read_run
     from pdgsim.runner import run_scenario
 
     try:

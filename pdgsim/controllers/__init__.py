@@ -8,12 +8,14 @@ entry ``"name": "module:Class"`` where ``Class(plan, scenario, **options)`` impl
 from __future__ import annotations
 
 import importlib
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pdgsim.controllers.base import Controller, ControlUpdate
 from pdgsim.errors import BadInput
-from pdgsim.planfile import Plan
-from pdgsim.scenario import Scenario
+
+if TYPE_CHECKING:  # the scenario imports the [control] table from this package
+    from pdgsim.files.planfile import Plan
+    from pdgsim.files.scenario import Scenario
 
 #: Every controller name of DESIGN.md, available or not.
 CONTROLLER_NAMES = ("open-loop", "funnel", "funnel-mpc", "standard-mpc", "recompute")

@@ -13,7 +13,7 @@ commands is what a physical actuator delivers and its limiter never fights the c
 2. **rate limits** (``[control] rate_limits = true`` in the scenario, or ``rate_limits=True``;
    off by default, see the class): throttle and gimbal
    rate, eq. (3.17), from the controller's own previous command over the coming hold, by the same
-   :class:`pdgsim.plants.actuators.Actuators` model the MuJoCo plant applies (in the form the
+   :class:`pdgsim.simulation.plants.actuators.Actuators` model the MuJoCo plant applies (in the form the
    scenario's ``[plant] rate_limits`` names, no lag). The previous command is the actuator state:
    the law has no integrator, so there is nothing else to wind up. A call at a time not later
    than the previous one starts afresh (the first command of a run is not rate limited, as the
@@ -46,9 +46,9 @@ from guidance.params import model_params
 from pdgsim.controllers.base import ControlUpdate
 from pdgsim.controllers.open_loop import foh_hold_mean
 from pdgsim.errors import BadInput
-from pdgsim.planfile import Plan
-from pdgsim.plants.actuators import ActuatorLimits, Actuators
-from pdgsim.scenario import Scenario
+from pdgsim.files.planfile import Plan
+from pdgsim.files.scenario import Scenario
+from pdgsim.simulation.plants.actuators import ActuatorLimits, Actuators
 
 #: Relative tolerance below which a rate-limited command counts as unchanged.
 _RATE_TOL = 1e-9

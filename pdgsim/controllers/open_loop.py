@@ -16,8 +16,8 @@ import numpy as np
 
 from guidance.foh import foh
 from pdgsim.controllers.base import ControlUpdate
-from pdgsim.planfile import Plan
-from pdgsim.scenario import Scenario
+from pdgsim.files.planfile import Plan
+from pdgsim.files.scenario import Scenario
 
 
 def foh_hold_mean(t_nodes: np.ndarray, values: np.ndarray, a: float, b: float) -> np.ndarray:

@@ -84,7 +84,7 @@ def read_run(path: str | Path) -> RunLog:
     Parameters
     ----------
     path : str or Path
-        An MCAP file written by :class:`pdgsim.log.RunLogger`, finished or not.
+        An MCAP file written by :class:`pdgsim.files.log.RunLogger`, finished or not.
 
     Returns
     -------

@@ -28,10 +28,10 @@ from guidance.funnel.settings import RANGES as FUNNEL_RANGES
 from guidance.funnel.settings import FunnelSettings
 from guidance.landing import MARGIN_MAX
 from guidance.params import Constraints, Environment, PlannerSettings, Vehicle
-from pdgsim.control_settings import ControlSettings
+from pdgsim.controllers.settings import ControlSettings
 from pdgsim.errors import BadInput
-from pdgsim.plant_settings import PLANT_RANGES, PlantSettings
-from pdgsim.wind import WIND_RANGES, WindSettings
+from pdgsim.simulation.plant_settings import PLANT_RANGES, PlantSettings
+from pdgsim.simulation.wind import WIND_RANGES, WindSettings
 
 Vec3 = tuple[float, float, float]
 

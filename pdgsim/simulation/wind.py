@@ -50,7 +50,7 @@ class WindSettings:
     gust_sample_s: float = 0.02
 
 
-#: ``_RANGES`` entries of pdgsim.scenario for the ``[wind]`` table.
+#: ``_RANGES`` entries of pdgsim.files.scenario for the ``[wind]`` table.
 WIND_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "wind.gust_intensity": (0.0, None, False),
     "wind.gust_length_scale": (0.0, None, True),

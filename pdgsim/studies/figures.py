@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from guidance.attitude import dcm_body_from_inertial
-from pdgsim.replay import RunLog
+from pdgsim.files.runlog import RunLog
 
 _AXES = ("x", "y", "z")
 

@@ -24,11 +24,11 @@ from guidance.funnel.decay import DecayCheck, boundary_state, decay_check
 from guidance.funnel.synthesis import FunnelProblem, funnel_problem
 from pdgsim.controllers.funnel import FunnelController
 from pdgsim.errors import BadInput
-from pdgsim.funnelcheck import plan_law, require_funnel
+from pdgsim.files.planfile import Plan
+from pdgsim.files.scenario import Scenario
 from pdgsim.funnelplan import funnel_settings
-from pdgsim.planfile import Plan
-from pdgsim.plants.analytic import AnalyticPlant
-from pdgsim.scenario import Scenario
+from pdgsim.simulation.plants.analytic import AnalyticPlant
+from pdgsim.studies.funnelcheck import plan_law, require_funnel
 
 
 @dataclass(frozen=True)

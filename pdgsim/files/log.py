@@ -10,7 +10,7 @@ so a run has exactly the topics that apply to it. For Foxglove's 3D panel the lo
 The metadata record ``run`` (scenario TOML, seed, plant, controller, version, ...) is written first
 and a ``plan`` record holds the reference nodes. Chunks are zstd-compressed and kept below
 256 KB; the writer closes its chunk and flushes the file about once a second (wall clock), so a
-run that is killed keeps everything up to its last flush (see :mod:`pdgsim.replay`).
+run that is killed keeps everything up to its last flush (see :mod:`pdgsim.files.runlog`).
 """
 
 from __future__ import annotations

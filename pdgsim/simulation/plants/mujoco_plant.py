@@ -10,7 +10,7 @@ MuJoCo integrates the rigid-body motion (RK4, ``plant.timestep``); the analytic 
   rebuilds its mass matrix from them every step; ``mj_setConst`` is never called);
 - **thrust**: a site motor at the gimbal pivot ``vehicle.engine_offset``; the delivered thrust
   direction (body frame) is written into ``actuator_gear`` and its magnitude into ``ctrl``, after the
-  limits of :mod:`pdgsim.plants.actuators` (thrust range, gimbal cone, throttle and gimbal rate
+  limits of :mod:`pdgsim.simulation.plants.actuators` (thrust range, gimbal cone, throttle and gimbal rate
   in the form of eq. 3.17, optional first-order lag);
 - **RCS**: three site motors producing torques about the body axes, saturating at ``torque_max``;
 - **drag**, eq. (3.7), from the air-relative velocity (``[wind]``), applied through
@@ -48,22 +48,22 @@ import numpy as np
 from guidance.attitude import dcm_body_from_inertial, euler_from_dcm
 from guidance.dynamics import NX, aerodynamic_force
 from guidance.params import model_params
-from pdgsim.disturbance import DisturbanceSchedule
 from pdgsim.errors import BadInput
-from pdgsim.plant_settings import PlantSettings
-from pdgsim.plants.actuators import RATE_FORMS, ActuatorLimits, Actuators
-from pdgsim.plants.base import Event, as_state
-from pdgsim.scenario import Scenario
-from pdgsim.wind import WindField, WindSettings
+from pdgsim.files.scenario import Scenario
+from pdgsim.simulation.disturbance import DisturbanceSchedule
+from pdgsim.simulation.plant_settings import PlantSettings
+from pdgsim.simulation.plants.actuators import RATE_FORMS, ActuatorLimits, Actuators
+from pdgsim.simulation.plants.base import Event, as_state
+from pdgsim.simulation.wind import WindField, WindSettings
 
 
 #: The vehicle asset (MJCF); numbers that depend on the scenario are written by :func:`build_model`.
 def _asset(name: str) -> Path:
     """``assets/<name>`` of the source tree, or the copy installed as ``pdgsim/assets``."""
-    source = Path(__file__).resolve().parents[2] / "assets" / name
+    source = Path(__file__).resolve().parents[3] / "assets" / name
     if source.exists():
         return source
-    return Path(__file__).resolve().parents[1] / "assets" / name
+    return Path(__file__).resolve().parents[2] / "assets" / name
 
 
 ASSET = _asset("rocket.xml")

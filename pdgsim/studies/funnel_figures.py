@@ -1,4 +1,4 @@
-"""Thesis-style figures of a funnel Monte Carlo (:mod:`pdgsim.funnelcheck`) as PNG.
+"""Thesis-style figures of a funnel Monte Carlo (:mod:`pdgsim.studies.funnelcheck`) as PNG.
 
 - ``funnel_V_<tag>.png``: V(t) = ηᵀQ⁻¹η (3.44) of every run with the invariance limit V = 1
   (thesis Fig. 4.20 undisturbed, Fig. 4.33 disturbed);
@@ -7,7 +7,7 @@
   (Q linear between nodes; thesis Figs. 4.8-4.19 undisturbed, 4.21-4.32 disturbed).
 
 ``<tag>`` is ``<plant>_nominal`` or ``<plant>_disturbed``. Same house style as
-:mod:`pdgsim.figures` (plant signals C0, reference C1, light grid, 110 dpi); matplotlib with
+:mod:`pdgsim.studies.figures` (plant signals C0, reference C1, light grid, 110 dpi); matplotlib with
 the Agg backend: headless.
 """
 
@@ -23,7 +23,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.collections import LineCollection
 
-from pdgsim.funnelcheck import FunnelMonteCarlo, funnel_band
+from pdgsim.studies.funnelcheck import FunnelMonteCarlo, funnel_band
 
 #: Points of the reference / band curve over [t_0, t_f].
 _BAND_POINTS = 400

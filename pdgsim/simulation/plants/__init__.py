@@ -10,15 +10,15 @@ import importlib
 
 import numpy as np
 
-from pdgsim.disturbance import DisturbanceSchedule
 from pdgsim.errors import BadInput
-from pdgsim.plants.base import Event, Plant
-from pdgsim.scenario import Scenario
+from pdgsim.files.scenario import Scenario
+from pdgsim.simulation.disturbance import DisturbanceSchedule
+from pdgsim.simulation.plants.base import Event, Plant
 
 #: plant name → "module:class"; every class takes (scenario, disturbance=None, rng=None).
 PLANTS: dict[str, str] = {
-    "analytic": "pdgsim.plants.analytic:AnalyticPlant",
-    "mujoco": "pdgsim.plants.mujoco_plant:MujocoPlant",
+    "analytic": "pdgsim.simulation.plants.analytic:AnalyticPlant",
+    "mujoco": "pdgsim.simulation.plants.mujoco_plant:MujocoPlant",
 }
 
 

@@ -16,9 +16,9 @@ import numpy as np
 
 from guidance.dynamics import dynamics
 from guidance.params import model_params
-from pdgsim.disturbance import DisturbanceSchedule
-from pdgsim.plants.base import Event, as_state
-from pdgsim.scenario import Scenario
+from pdgsim.files.scenario import Scenario
+from pdgsim.simulation.disturbance import DisturbanceSchedule
+from pdgsim.simulation.plants.base import Event, as_state
 
 
 class AnalyticPlant:

@@ -39,12 +39,12 @@ from guidance.params import model_params
 from pdgsim.controllers import make_controller
 from pdgsim.controllers.base import Controller, ControlUpdate
 from pdgsim.errors import BadInput
+from pdgsim.files.planfile import Plan
+from pdgsim.files.scenario import Scenario
 from pdgsim.metrics import LandingCheck, constraint_violations, flight_controls, landing_check
-from pdgsim.planfile import Plan
-from pdgsim.plants import make_plant
-from pdgsim.plants.base import Plant
 from pdgsim.runner import disturbance_for, run_rng, simulate
-from pdgsim.scenario import Scenario
+from pdgsim.simulation.plants import make_plant
+from pdgsim.simulation.plants.base import Plant
 
 #: Excess (in the constraint's own unit: N, deg, m/s, ...) above which a constraint counts as
 #: violated: ``VIOLATION_TOL`` or ``VIOLATION_RTOL`` × the limit, whichever is larger (round-off

@@ -32,7 +32,7 @@ class PlantSettings:
         Form of the throttle- and gimbal-rate limits: ``"thesis"`` (eq. 3.17: axial thrust rate
         and lateral thrust rate ≤ δ̇_max F_z; a plan feasible for (3.17) is delivered unchanged) or
         ``"physical"`` (thrust-magnitude rate and angular rate of the thrust direction; a model
-        mismatch for plans made with (3.17)). See :mod:`pdgsim.plants.actuators`.
+        mismatch for plans made with (3.17)). See :mod:`pdgsim.simulation.plants.actuators`.
     actuator_lag_s : float
         Time constant of a first-order lag on the commanded thrust vector and RCS torque, s.
         ``0`` (default) disables it; use it in model-mismatch studies.
@@ -98,7 +98,7 @@ class PlantSettings:
     divergence_speed: float = 1000.0
 
 
-#: ``_RANGES`` entries of pdgsim.scenario for the ``[plant]`` table: key -> (lo, hi, strict-lo).
+#: ``_RANGES`` entries of pdgsim.files.scenario for the ``[plant]`` table: key -> (lo, hi, strict-lo).
 PLANT_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "plant.timestep": (0.0, 0.01, True),
     "plant.actuator_update_s": (0.0, 1.0, False),

@@ -1,0 +1,1 @@
+"""Studies over runs and plans: funnel checks (invariance Monte Carlo, decay), figures."""
