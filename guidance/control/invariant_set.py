@@ -14,7 +14,8 @@ standard-MPC terminal constraint x_N - x̄_N ∈ X_N, eq. (3.88).
 Linear programmes go through scipy's HiGHS (``scipy.optimize.linprog(method="highs")``). They are
 batched: the q support-function LPs max c_jᵀη s.t. G η ≤ g over one polytope are one block-diagonal
 LP (the sum of the objectives separates, so its optimum is every block at its own optimum), which
-costs one HiGHS call instead of q.
+costs one ``linprog`` call instead of q (a call costs ≈ 10 ms of overhead on the loaded 2-core
+machine even for a 5 × 2 LP).
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
-#: Rows of a batched LP: larger batches are split (HiGHS time grows faster than linearly).
+#: Blocks per batched LP. A simplex iteration of a block LP costs in proportion to its total
+#: size, so batches much larger than this gain nothing over the per-call overhead they save.
 _BATCH = 64
 #: Relative size below which LP coefficients are set to zero. HiGHS ignores matrix entries below
 #: 1e-9 (``small_matrix_value``) but not cost entries, so a round-off-sized cost on a variable whose
