@@ -45,7 +45,7 @@ Stability. The iteration is finitely determined only for a stable A_N + B_N K_N 
 < 1 on the coordinates used); otherwise O_∞ lies in the stable subspace and has no interior, and
 :func:`terminal_set` raises :class:`UnstableClosedLoop`. On the thesis plan the funnel gain K_N is
 not stabilising at the last nodes even in continuous time (frozen-time eigenvalues of A + B K with
-real parts up to +0.49 1/s at nodes 27-29 of 30; the funnel is invariant as a time-varying
+real parts up to +0.49 1/s at the last three of 30 nodes; the funnel is invariant as a time-varying
 system over [t_0, t_f], which does not make its frozen terminal loop stable). :func:`lqr_gain`
 gives the discrete LQR gain of the same DARE as the terminal cost P of (3.88), the textbook
 stabilising choice.
