@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from guidance.dynamics import NX
+from guidance.foh import foh
 from pdgsim.controllers import make_controller
 from pdgsim.controllers.base import Controller
 from pdgsim.files.log import RunLogger, jsonable
@@ -160,6 +161,9 @@ def simulate(
     plant.reset(x0, t0)
     if logger is not None:
         logger.scene_static(t0, plan.x[:, 1:4], _BODY_LENGTH, _BODY_DIAMETER)
+        if plan.has_funnel:
+            logger.funnel_nodes(t0, plan.t, plan.x, plan.Q, plan.alpha)
+    q_rr = None if plan.Q is None else np.asarray(plan.Q, float)[:, 1:4, 1:4]
     clock = _Clock(realtime)
     events: list[dict[str, Any]] = []
     reason, k, k_grid, t = "", 0, 0, t0
@@ -214,6 +218,9 @@ def simulate(
                     logger.disturbance(t, disturbance(t))
                 if k % thrust_every == 0:
                     logger.thrust(t, u_applied, engine)
+                    if q_rr is not None:  # the funnel's position projection now (Q linear)
+                        logger.funnel_slice(t, np.asarray(upd.x_ref, float)[1:4],
+                                            foh(plan.t, q_rr, t))
             for name in upd.events:
                 log_event(t, name, {"source": controller.name})
             for ev in plant.pop_events():

@@ -5,10 +5,13 @@ Topics ``/pdg/state``, ``/pdg/control``, ``/pdg/reference``, ``/pdg/funnel``, ``
 log time is the simulation time in ns. A channel is registered when its first message is written,
 so a run has exactly the topics that apply to it. For Foxglove's 3D panel the log also has
 ``/pdg/pose`` (``foxglove.FrameTransform`` world → vehicle) and ``/pdg/scene``
-(``foxglove.SceneUpdate``: the reference path, the vehicle body and the thrust vector).
+(``foxglove.SceneUpdate``: the reference path, the vehicle body and the thrust vector; for a plan
+with a funnel also the position projection of ε_Q as ellipsoids at the nodes and at the current
+time, see :meth:`RunLogger.funnel_nodes`).
 
 The metadata record ``run`` (scenario TOML, seed, plant, controller, version, ...) is written first
-and a ``plan`` record holds the reference nodes. Chunks are zstd-compressed and kept below
+and a ``plan`` record holds the reference nodes; a run flown on a plan with a funnel also has a
+``funnel`` record (node times and Q). Chunks are zstd-compressed and kept below
 256 KB; the writer closes its chunk and flushes the file about once a second (wall clock), so a
 run that is killed keeps everything up to its last flush (see :mod:`pdgsim.files.runlog`).
 """
@@ -24,6 +27,8 @@ from typing import Any
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
+from pdgsim.files.funnel_scene import ellipsoid_sphere
+
 #: Uncompressed chunk target; the writer closes a chunk once it exceeds this, so with messages of
 #: a few hundred bytes every chunk stays below 256 KB.
 CHUNK_SIZE = 200 * 1024
@@ -33,6 +38,10 @@ FLUSH_INTERVAL_S = 1.0
 _ENCODER = json.JSONEncoder(separators=(",", ":"))
 #: Foxglove frames.
 WORLD_FRAME, VEHICLE_FRAME = "world", "vehicle"
+#: Colours (r, g, b, a) of the funnel ellipsoids: nodes, the entry node, the moving slice.
+_NODE_COLOR = (1.0, 0.6, 0.1, 0.15)
+_ENTRY_COLOR = (0.2, 0.8, 0.3, 0.3)
+_SLICE_COLOR = (1.0, 0.9, 0.2, 0.35)
 
 
 def _vec(n: int, description: str) -> dict:
@@ -84,10 +93,17 @@ PDG_SCHEMAS: dict[str, tuple[str, dict]] = {
 _TIME = {"type": "object", "properties": {"sec": {"type": "integer", "minimum": 0},
                                           "nsec": {"type": "integer", "minimum": 0,
                                                    "maximum": 999999999}}}
-_XYZ = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
-_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
-_POSE = {"type": "object", "properties": {"position": _XYZ, "orientation": _QUAT}}
-_COLOR = {"type": "object", "properties": {k: {"type": "number"} for k in "rgba"}}
+_XYZ = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"},
+        "required": list("xyz")}
+_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"},
+         "required": list("xyzw")}
+_POSE = {"type": "object", "properties": {"position": _XYZ, "orientation": _QUAT},
+         "required": ["position", "orientation"]}
+_COLOR = {"type": "object", "properties": {k: {"type": "number", "minimum": 0, "maximum": 1}
+                                           for k in "rgba"}, "required": list("rgba")}
+#: foxglove.SpherePrimitive: a sphere or ellipsoid, ``size`` = diameter along each local axis.
+_SPHERE = {"type": "object", "properties": {"pose": _POSE, "size": _XYZ, "color": _COLOR},
+           "required": ["pose", "size", "color"]}
 
 #: Foxglove schemas (the subset of fields we write; Foxglove matches on the schema name).
 FOXGLOVE_SCHEMAS: dict[str, tuple[str, dict]] = {
@@ -114,6 +130,7 @@ FOXGLOVE_SCHEMAS: dict[str, tuple[str, dict]] = {
                     "type": {"type": "integer"}, "pose": _POSE, "thickness": {"type": "number"},
                     "scale_invariant": {"type": "boolean"},
                     "points": {"type": "array", "items": _XYZ}, "color": _COLOR}}},
+                "spheres": {"type": "array", "items": _SPHERE},
             }}},
         }}),
 }
@@ -318,6 +335,35 @@ class RunLogger:
                 "shaft_length": 0.7 * length, "shaft_diameter": 0.8,
                 "head_length": 0.3 * length, "head_diameter": 1.6,
                 "color": {"r": 1.0, "g": 0.5, "b": 0.0, "a": 1.0}}])]})
+
+
+    def funnel_nodes(self, t: float, t_nodes: np.ndarray, x_nodes: np.ndarray, Q: np.ndarray,
+                     alpha: float | None = None) -> None:
+        """The plan's funnel, once per run: the ``funnel`` metadata record and its node ellipsoids.
+
+        The record holds ``t`` (N,) and ``Q`` (N, 13, 13) as JSON arrays and ``alpha`` (the decay
+        rate), so that a report made from the log alone can draw the funnel projections. On
+        ``/pdg/scene`` the entity ``funnel`` (world frame) has one ellipsoid per node: the
+        position projection of ε_Q(t_i) around x̄_r(t_i) (:mod:`pdgsim.files.funnel_scene`), the
+        entry (node 1) in green.
+        """
+        Q = np.asarray(Q, float)
+        x_nodes = np.asarray(x_nodes, float)
+        record = {"t": json.dumps(np.asarray(t_nodes, float).tolist()), "Q": json.dumps(Q.tolist())}
+        if alpha is not None:
+            record["alpha"] = repr(float(alpha))
+        self._writer.add_metadata("funnel", record)
+        spheres = [ellipsoid_sphere(x_nodes[i, 1:4], Q[i], _ENTRY_COLOR if i == 0 else _NODE_COLOR)
+                   for i in range(len(Q))]
+        self.write("/pdg/scene", t, {"deletions": [], "entities": [
+            _entity(t, WORLD_FRAME, "funnel", False, spheres=spheres)]})
+
+    def funnel_slice(self, t: float, centre: np.ndarray, Q: np.ndarray) -> None:
+        """The funnel's position projection at time ``t`` around x̄_r(t) (entity ``funnel_now``,
+        world frame): the ellipsoid the vehicle should be inside now."""
+        self.write("/pdg/scene", t, {"deletions": [], "entities": [
+            _entity(t, WORLD_FRAME, "funnel_now", False,
+                    spheres=[ellipsoid_sphere(centre, Q, _SLICE_COLOR)])]})
 
 
 def jsonable(value: Any) -> Any:

@@ -36,7 +36,7 @@ class RunLog:
     Attributes
     ----------
     path : the file read
-    metadata : metadata record name → its key/value dict (``run``, ``plan``)
+    metadata : metadata record name → its key/value dict (``run``, ``plan``, ``funnel``)
     messages : topic → decoded JSON messages in file order
     schemas : topic → (schema name, schema encoding)
     complete : True when the footer was reached (the writer finished); False for a killed run
@@ -72,6 +72,16 @@ class RunLog:
         if not rec:
             return None
         return {k: np.asarray(json.loads(v), dtype=float) for k, v in rec.items()}
+
+    def funnel_nodes(self) -> dict[str, Any] | None:
+        """The plan's funnel ``{"t": (N,), "Q": (N, 13, 13), "alpha": float | None}`` from the
+        ``funnel`` record (runs flown on a plan with a funnel), else None."""
+        rec = self.metadata.get("funnel")
+        if not rec or "Q" not in rec or "t" not in rec:
+            return None
+        return {"t": np.asarray(json.loads(rec["t"]), dtype=float),
+                "Q": np.asarray(json.loads(rec["Q"]), dtype=float),
+                "alpha": float(rec["alpha"]) if "alpha" in rec else None}
 
     def events(self, name: str | None = None) -> list[dict[str, Any]]:
         """``/pdg/events`` messages, optionally only those named ``name``."""

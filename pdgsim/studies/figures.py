@@ -2,12 +2,17 @@
 
 Each figure plots the logged plant signal (solid) against the reference (dashed) and the plan's
 nodes (dots): position, velocity, Euler angles and ω (Figs. 4.1-4.4), the X-Z and Y-Z side views
-with the vehicle axis and thrust vectors (Figs. 4.5-4.6), mass, controls, and V(t) when a funnel
-was flown. matplotlib with the Agg backend: headless.
+with the vehicle axis and thrust vectors (Figs. 4.5-4.6), mass, controls. A run flown on a plan
+with a funnel (any controller: funnel, funnel-MPC, standard MPC, ...; the log's ``funnel``
+record) also gets the 12 states against the reference and the funnel projection band
+x̄_k ± sqrt(Q_kk) (Figs. 4.8-4.19, 4.83-4.94), the tracking error η = x − x̄ against ± sqrt(Q_kk),
+and V(t) = ηᵀQ⁻¹η (3.44) when the controller reported it. matplotlib with the Agg backend: headless.
 """
 
 from __future__ import annotations
 
+import math
+import tomllib
 from pathlib import Path
 
 import matplotlib
@@ -18,6 +23,8 @@ import numpy as np
 
 from guidance.attitude import dcm_body_from_inertial
 from pdgsim.files.runlog import RunLog
+from pdgsim.studies.funnel_figures import lyapunov_plot, state_grid_figure
+from pdgsim.studies.funnelcheck import projection_half_widths
 
 _AXES = ("x", "y", "z")
 
@@ -81,6 +88,49 @@ def _side_view(path: Path, log: RunLog, horizontal: int, title: str) -> Path:
     return path
 
 
+def _run_what(log: RunLog) -> str:
+    """"funnel on analytic plant, seed 0, eq. (4.5) disturbances": what was flown."""
+    run = log.run
+    try:
+        dist = tomllib.loads(run.get("scenario", "")).get("disturbance", {}).get("enabled")
+    except tomllib.TOMLDecodeError:
+        dist = None
+    what = {True: ", eq. (4.5) disturbances", False: ", no disturbances"}.get(dist, "")
+    return (f"{run.get('controller', '?')} controller on the {run.get('plant', '?')} plant, "
+            f"seed {run.get('seed', '?')}{what}")
+
+
+def _funnel_states(out: Path, log: RunLog, t: np.ndarray, x: np.ndarray, t_ref: np.ndarray,
+                   x_ref: np.ndarray, nodes: dict[str, np.ndarray] | None,
+                   funnel: dict) -> list[Path]:
+    """funnel_states.png (the 12 states against x̄ ± √Q_kk, thesis Figs. 4.8-4.19, 4.83-4.94) and
+    funnel_errors.png (η = x − x̄ against ± √Q_kk, with max |η_k| / √Q_kk per panel)."""
+    inside = t_ref <= float(funnel["t"][-1]) + 1e-9  # the funnel ends at t_f (MuJoCo settles on)
+    tb, centre = t_ref[inside], x_ref[inside]
+    if not len(tb):
+        return []
+    half = projection_half_widths(funnel["t"], funnel["Q"], tb)
+    what = _run_what(log)
+    node_xy = None if nodes is None else (nodes["t"], nodes["x"])
+    files = [state_grid_figure(
+        out / "funnel_states.png", tb, centre, half, [(t, x)],
+        f"State against the reference x̄(t) and the funnel projection x̄ ± √Q_kk\n{what}",
+        nodes=node_xy, line_label="plant", line_width=1.4, line_alpha=1.0)]
+    _, i_x, i_r = np.intersect1d(t, tb, assume_unique=False, return_indices=True)
+    eta = x[i_x] - centre[i_r]
+    ratio = np.abs(eta) / np.maximum(half[i_r], 1e-300)
+    notes = [f"max |η|/√Q = {float(np.max(ratio[:, k])):.2f}" if len(ratio) else ""
+             for k in range(x.shape[1])]
+    files.append(state_grid_figure(
+        out / "funnel_errors.png", tb, np.zeros_like(centre), half, [(tb[i_r], eta)],
+        "Tracking error η = x − x̄(t) against the funnel projection ± √Q_kk "
+        f"(|η_k| ≤ √Q_kk whenever V ≤ 1)\n{what}",
+        line_label="plant − reference", line_width=1.4, line_alpha=1.0,
+        centre_label="reference (η = 0)", notes=notes, band_label="funnel ± √Q_kk",
+        ylabel_prefix="Δ"))
+    return files
+
+
 def write_figures(log: RunLog, out_dir: str | Path) -> list[Path]:
     """Write the run's figures as PNG files into ``out_dir`` (created if needed).
 
@@ -88,7 +138,8 @@ def write_figures(log: RunLog, out_dir: str | Path) -> list[Path]:
     -------
     list of Path
         position, velocity, euler, omega (thesis Figs. 4.1-4.4), side_xz, side_yz (4.5, 4.6),
-        mass, thrust, torque, and funnel_V when the run has ``/pdg/funnel``.
+        mass, thrust, torque; funnel_states and funnel_errors (thesis Figs. 4.8-4.19, 4.83-4.94)
+        when the log has the plan's ``funnel`` record; funnel_V when it has ``/pdg/funnel``.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -132,20 +183,26 @@ def write_figures(log: RunLog, out_dir: str | Path) -> list[Path]:
         files.append(_components(out / "torque.png", "RCS torque τ_B (applied)", t_u, u[:, 3:6],
                                  t_ref, ref_cols(u_ref, slice(3, 6)),
                                  node_cols(slice(3, 6), key="u"), ["τ_x", "τ_y", "τ_z"], "N m"))
-    funnel = log.topic("/pdg/funnel")
-    if funnel:
-        tv = np.array([m["t"] for m in funnel], float)
-        v = np.array([[m["V"]] for m in funnel], float)
-        fig_path = out / "funnel_V.png"
-        fig, ax = plt.subplots(figsize=(7.0, 3.0))
-        ax.plot(tv, v[:, 0], "C0-", label="V(t) = ηᵀQ⁻¹η")
-        ax.axhline(1.0, color="C3", ls="--", label="funnel boundary")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("V")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-        fig.tight_layout()
-        fig.savefig(fig_path, dpi=110)
-        plt.close(fig)
-        files.append(fig_path)
+    funnel = log.funnel_nodes()
+    if funnel is not None and t_ref is not None and x_ref is not None:
+        files += _funnel_states(out, log, t, x, t_ref, x_ref, nodes, funnel)
+    v_msgs = log.topic("/pdg/funnel")
+    if v_msgs:
+        tv = np.array([m["t"] for m in v_msgs], float)
+        v = np.array([m["V"] for m in v_msgs], float)
+        fin = v[np.isfinite(v)]
+        worst = float(fin.max()) if len(fin) else math.nan
+        out_at = tv[~(v <= 1.0)]  # NaN counts as outside
+        if not len(out_at):
+            verdict = "V ≤ 1 throughout: the flight stayed in the funnel"
+        elif out_at[0] == tv[0]:
+            verdict = f"the flight STARTED OUTSIDE the funnel (V(t0) = {v[0]:.3g})"
+        else:
+            verdict = f"V > 1 from t = {out_at[0]:.2f} s: the flight LEFT the funnel"
+        files.append(lyapunov_plot(
+            out / "funnel_V.png", [(tv, v)],
+            f"Lyapunov function V(t) = ηᵀQ(t)⁻¹η (3.44), max V = {worst:.3g}: {verdict}\n"
+            f"{_run_what(log)}",
+            line_label="V(t) reported by the controller", line_width=1.4, line_alpha=1.0,
+            node_times=None if funnel is None else funnel["t"]))
     return files

@@ -14,6 +14,7 @@ the Agg backend: headless.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
@@ -28,6 +29,8 @@ from pdgsim.studies.funnelcheck import FunnelMonteCarlo, funnel_band
 #: Points of the reference / band curve over [t_0, t_f].
 _BAND_POINTS = 400
 _DPI = 110
+#: V(t) figures switch to a log axis when V exceeds this.
+_LOG_ABOVE = 20.0
 
 #: (state slice, row title, component labels, unit, factor from SI) of the grid rows.
 _ROWS = (
@@ -49,6 +52,51 @@ def _what(mc: FunnelMonteCarlo) -> str:
     return f"{len(mc.runs)} runs, {mc.plant} plant, {dist}, funnel {mc.variant}{scale}"
 
 
+def lyapunov_plot(path: str | Path, lines: Sequence[tuple[np.ndarray, np.ndarray]], title: str,
+                  *, line_label: str = "V(t) = ηᵀQ⁻¹η, one line per run", line_width: float = 0.6,
+                  line_alpha: float = 0.45, node_times: np.ndarray | None = None) -> Path:
+    """V(t) (3.44) of one or more flights against the invariance limit V = 1.
+
+    Parameters
+    ----------
+    path : PNG file to write;  lines : (t, V) per flight;  title : figure title
+    line_label, line_width, line_alpha : style of the flight lines
+    node_times : plan node times, drawn as faint vertical lines (optional)
+
+    Returns
+    -------
+    Path written
+    """
+    path = Path(path)
+    fig, ax = plt.subplots(figsize=(7.5, 4.0))
+    segs = [np.column_stack([t, v]) for t, v in lines if len(t)]
+    ax.add_collection(LineCollection(segs, colors="C0", linewidths=line_width, alpha=line_alpha,
+                                     label=line_label))
+    ax.axhline(1.0, color="C3", ls="--", lw=1.2, label="funnel boundary V = 1")
+    if node_times is not None:
+        for i, tn in enumerate(node_times):
+            ax.axvline(float(tn), color="0.5", lw=0.5, alpha=0.5,
+                       label="plan nodes" if i == 0 else None)
+    ax.autoscale_view()
+    finite = [v[np.isfinite(v)] for _, v in lines]
+    top = max((float(f.max()) for f in finite if len(f)), default=1.0)
+    if top > _LOG_ABOVE:  # a flight that left the funnel far: V spans decades
+        low = min((float(f[f > 0].min()) for f in finite if (f > 0).any()), default=1e-3)
+        ax.set_yscale("log")
+        ax.set_ylim(bottom=max(min(low, 0.5), 1e-6), top=2.0 * top)
+    else:
+        ax.set_ylim(bottom=0.0, top=max(1.1, 1.05 * top))
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("V [-]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=_DPI)
+    plt.close(fig)
+    return path
+
+
 def lyapunov_figure(mc: FunnelMonteCarlo, path: str | Path) -> Path:
     """V(t) of every run and the invariance limit V = 1 (thesis Figs. 4.20, 4.33).
 
@@ -60,22 +108,67 @@ def lyapunov_figure(mc: FunnelMonteCarlo, path: str | Path) -> Path:
     -------
     Path written
     """
-    path = Path(path)
     s = mc.summary()
-    fig, ax = plt.subplots(figsize=(7.5, 4.0))
-    lines = [np.column_stack([r.t, r.V]) for r in mc.runs if len(r.t)]
-    ax.add_collection(LineCollection(lines, colors="C0", linewidths=0.6, alpha=0.45,
-                                     label="V(t) = ηᵀQ⁻¹η, one line per run"))
-    ax.axhline(1.0, color="C3", ls="--", lw=1.2, label="funnel boundary V = 1")
-    ax.autoscale_view()
-    ax.set_ylim(bottom=0.0, top=max(1.1, 1.05 * s.max_V) if math.isfinite(s.max_V) else 1.1)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("V [-]")
-    ax.set_title(f"Lyapunov function V(t): {s.invariant}/{s.runs} runs with V ≤ 1 throughout, "
-                 f"max V = {s.max_V:.3g}\n{_what(mc)}", fontsize=9)
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
+    return lyapunov_plot(
+        path, [(r.t, r.V) for r in mc.runs],
+        f"Lyapunov function V(t): {s.invariant}/{s.runs} runs with V ≤ 1 throughout, "
+        f"max V = {s.max_V:.3g}\n{_what(mc)}")
+
+
+def state_grid_figure(
+    path: str | Path, t_band: np.ndarray, centre: np.ndarray, half: np.ndarray,
+    lines: Sequence[tuple[np.ndarray, np.ndarray]], title: str, *,
+    nodes: tuple[np.ndarray, np.ndarray] | None = None, line_label: str = "runs",
+    line_width: float = 0.5, line_alpha: float = 0.35, centre_label: str = "reference x̄",
+    notes: Sequence[str] | None = None, band_label: str = "funnel x̄ ± √Q_kk",
+    ylabel_prefix: str = "",
+) -> Path:
+    """The 12 components r, v, Θ (deg), ω of the flights in a 4 × 3 grid, each against the
+    centre line and the band centre ± half (mass omitted, as in the thesis figures).
+
+    Parameters
+    ----------
+    path : PNG file to write
+    t_band : (M,) times of the band;  centre : (M, 13) its centre;  half : (M, 13) half-widths
+    lines : (t, y (K, 13)) per flight, in SI units (Θ converted to degrees here)
+    title : figure title
+    nodes : (t_nodes, y_nodes (N, 13)) drawn as dots on the centre line (optional)
+    line_label, line_width, line_alpha : style of the flight lines
+    centre_label : legend entry of the centre line
+    notes : per state component k (13 entries), text added to the panel title (optional)
+    band_label : legend entry of the band;  ylabel_prefix : put before each axis label ("Δ")
+
+    Returns
+    -------
+    Path written
+    """
+    path = Path(path)
+    fig, axes = plt.subplots(4, 3, figsize=(13.0, 11.0), sharex=True, layout="constrained")
+    for row, (sl, name, labels, unit, factor) in enumerate(_ROWS):
+        for col, k in enumerate(range(sl.start, sl.stop)):
+            ax = axes[row, col]
+            mid = centre[:, k] * factor
+            lo, hi = mid - half[:, k] * factor, mid + half[:, k] * factor
+            ax.fill_between(t_band, lo, hi, color="C1", alpha=0.18, lw=0, label=band_label)
+            ax.plot(t_band, lo, "C1-", lw=0.6, alpha=0.6)
+            ax.plot(t_band, hi, "C1-", lw=0.6, alpha=0.6)
+            segs = [np.column_stack([t, y[:, k] * factor]) for t, y in lines if len(t)]
+            ax.add_collection(LineCollection(segs, colors="C0", linewidths=line_width,
+                                             alpha=line_alpha, label=line_label))
+            ax.plot(t_band, mid, "C1-", lw=2.0 if line_alpha < 1.0 else 1.2, label=centre_label)
+            if nodes is not None:
+                ax.plot(nodes[0], nodes[1][:, k] * factor, "C1.", ms=4, label="plan nodes")
+            ax.autoscale_view()
+            ax.set_ylabel(f"{ylabel_prefix}{labels[col]} [{unit}]")
+            note = f"  ({notes[k]})" if notes is not None and notes[k] else ""
+            ax.set_title(f"{name}: {labels[col]}{note}", fontsize=9)
+            ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(title, fontsize=11)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=9,
+               frameon=False)  # below the grid: a legend box inside a panel would hide data
     fig.savefig(path, dpi=_DPI)
     plt.close(fig)
     return path
@@ -93,35 +186,13 @@ def states_figure(mc: FunnelMonteCarlo, path: str | Path) -> Path:
     -------
     Path written
     """
-    path = Path(path)
     plan = mc.plan
     tb = np.linspace(float(plan.t[0]), float(plan.t[-1]), _BAND_POINTS)
     x_ref, half = funnel_band(plan, mc.scenario, tb)
-    fig, axes = plt.subplots(4, 3, figsize=(13.0, 11.0), sharex=True)
-    for row, (sl, title, labels, unit, factor) in enumerate(_ROWS):
-        for col, k in enumerate(range(sl.start, sl.stop)):
-            ax = axes[row, col]
-            ref = x_ref[:, k] * factor
-            ax.fill_between(tb, ref - half[:, k] * factor, ref + half[:, k] * factor,
-                            color="C1", alpha=0.18, lw=0, label="funnel x̄ ± √Q_kk")
-            lines = [np.column_stack([r.t, r.x[:, k] * factor]) for r in mc.runs if len(r.t)]
-            ax.add_collection(LineCollection(lines, colors="C0", linewidths=0.5, alpha=0.35,
-                                             label="runs"))
-            ax.plot(tb, ref, "C1-", lw=2.0, label="reference x̄")
-            ax.plot(plan.t, plan.x[:, k] * factor, "C1.", ms=4, label="plan nodes")
-            ax.autoscale_view()
-            ax.set_ylabel(f"{labels[col]} [{unit}]")
-            ax.set_title(f"{title}: {labels[col]}", fontsize=9)
-            ax.grid(True, alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("t [s]")
-    axes[0, 0].legend(loc="best", fontsize=7)
-    fig.suptitle(f"State components against the reference and the funnel projection\n{_what(mc)}",
-                 fontsize=11)
-    fig.tight_layout()
-    fig.savefig(path, dpi=_DPI)
-    plt.close(fig)
-    return path
+    return state_grid_figure(
+        path, tb, x_ref, half, [(r.t, r.x) for r in mc.runs],
+        f"State components against the reference and the funnel projection\n{_what(mc)}",
+        nodes=(plan.t, plan.x))
 
 
 def write_funnel_figures(mc: FunnelMonteCarlo, out_dir: str | Path) -> list[Path]:
@@ -139,4 +210,5 @@ def write_funnel_figures(mc: FunnelMonteCarlo, out_dir: str | Path) -> list[Path
             states_figure(mc, out / f"funnel_states_{tag}.png")]
 
 
-__all__ = ["figure_tag", "lyapunov_figure", "states_figure", "write_funnel_figures"]
+__all__ = ["figure_tag", "lyapunov_figure", "lyapunov_plot", "state_grid_figure", "states_figure",
+           "write_funnel_figures"]

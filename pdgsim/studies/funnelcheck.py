@@ -130,9 +130,23 @@ def funnel_band(plan: Plan, scenario: Scenario, t: np.ndarray) -> tuple[np.ndarr
     law = plan_law(plan, scenario)
     t = np.atleast_1d(np.asarray(t, float))
     x_ref = np.array([law.reference.x(tk) for tk in t]) if len(t) else np.zeros((0, NX))
-    diag = np.diagonal(np.asarray(plan.Q, float), axis1=1, axis2=2)  # (N, 13)
-    half = np.sqrt(np.maximum(foh(plan.t, diag, t), 0.0))
-    return x_ref, half
+    return x_ref, projection_half_widths(plan.t, plan.Q, t)
+
+
+def projection_half_widths(t_nodes: np.ndarray, Q: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """sqrt(Q_kk(t)) on each state axis: the half-width of the projection of ε_Q(t) onto axis k
+    (eq. (4.4) quantities), with Q linear between the nodes (DESIGN.md).
+
+    Parameters
+    ----------
+    t_nodes : (N,) node times, s;  Q : (N, 13, 13) funnel shapes;  t : (M,) times, s
+
+    Returns
+    -------
+    (M, 13)
+    """
+    diag = np.diagonal(np.asarray(Q, float), axis1=1, axis2=2)  # (N, 13)
+    return np.sqrt(np.maximum(foh(t_nodes, diag, np.atleast_1d(np.asarray(t, float))), 0.0))
 
 
 @dataclass(frozen=True)
@@ -460,4 +474,5 @@ def fly_funnel(
 
 
 __all__ = ["VIOLATION_RTOL", "VIOLATION_TOL", "FunnelMonteCarlo", "FunnelRun", "FunnelSummary",
-           "boundary_states", "fly_funnel", "funnel_band", "plan_law", "violation_tolerances"]
+           "boundary_states", "fly_funnel", "funnel_band", "plan_law", "projection_half_widths",
+           "violation_tolerances"]
