@@ -105,8 +105,27 @@ def funnel_run(small_case, tmp_path_factory):
     return scenario, plan, out
 
 
+def test_boundary_run_tool_starts_on_the_boundary(funnel_run, tmp_path, capsys) -> None:
+    """tools/boundary_run.py: V(t0) = scale² (the start is on scale× the entry boundary)."""
+    import importlib.util
+
+    from tests.conftest import ROOT
+
+    spec = importlib.util.spec_from_file_location("boundary_run", ROOT / "tools/boundary_run.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    plan_file = funnel_run[2].parent / "plan.npz"
+    out = tmp_path / "b.mcap"
+    assert tool.main([str(plan_file), "--scale", "0.5", "--point", "3", "--out", str(out)]) == 0
+    assert "landed" in capsys.readouterr().out
+    v0 = read_run(out).topic("/pdg/funnel")[0]
+    assert v0["t"] == 0.0 and v0["V"] == pytest.approx(0.25, rel=1e-6)
+    assert tool.main([str(plan_file), "--scale", "0", "--out", str(out)]) == 2
+    assert "--scale" in capsys.readouterr().err
+
+
 def test_scene_messages_validate_and_draw_the_node_ellipsoids(funnel_run) -> None:
-    scenario, plan, out = funnel_run
+    _, plan, out = funnel_run
     with open(out, "rb") as f:
         reader = make_reader(f)
         scenes: list[dict] = []
@@ -182,7 +201,28 @@ def test_report_plots_the_funnel_figures(funnel_run, tmp_path, capsys) -> None:
     np.testing.assert_allclose(x_ref, x_band, rtol=1e-9, atol=1e-9)
 
 
-def test_run_without_funnel_has_no_funnel_scene(tmp_path) -> None:
+def test_v_from_the_log_alone_matches_the_controllers_v(funnel_run, tmp_path) -> None:
+    """lyapunov_series (log state, reference, funnel record) against the V the funnel controller
+    computed in flight (its own Q(t) and reference), and V(t0) of a controller that does not
+    report V (open loop on the same funnel plan, from 0.9× the entry boundary)."""
+    from pdgsim.studies.figures import lyapunov_series
+
+    scenario, plan, out = funnel_run
+    log = read_run(out)
+    t_v, v_ctrl = log.series("/pdg/funnel", "V")
+    t, v = lyapunov_series(log)
+    np.testing.assert_array_equal(t, t_v)
+    np.testing.assert_allclose(v, v_ctrl, rtol=1e-7, atol=1e-12)
+    assert v.max() > 0.1  # a flight with something to compare
+    x0 = boundary_states(plan, 1, np.random.default_rng(5), 0.9)[0]
+    ol = tmp_path / "ol.mcap"
+    run_scenario(scenario, plan, "open-loop", "analytic", ol, x0=x0)
+    ol_log = read_run(ol)
+    assert not ol_log.topic("/pdg/funnel")
+    assert lyapunov_series(ol_log)[1][0] == pytest.approx(0.81, rel=1e-6)
+
+
+def test_run_without_funnel_has_no_funnel_record_or_scene(tmp_path) -> None:
     from pdgsim.files.scenario import load_scenario
     from tests.conftest import SCENARIOS
     from tests.test_runner import hand_plan
@@ -194,5 +234,3 @@ def test_run_without_funnel_has_no_funnel_scene(tmp_path) -> None:
     assert log.funnel_nodes() is None
     ids = {e["id"] for m in log.topic("/pdg/scene") for e in m["entities"]}
     assert "funnel" not in ids and "funnel_now" not in ids and "reference_path" in ids
-    assert main(["report", str(out), "--plots", str(tmp_path / "f")]) == 0
-    assert not (tmp_path / "f" / "funnel_states.png").exists()

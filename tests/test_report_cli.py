@@ -126,6 +126,7 @@ def test_report_plots_and_text(plans, tmp_path, capsys) -> None:
     names = {p.name for p in (tmp_path / "figs").glob("*.png")}
     assert {"position.png", "velocity.png", "euler.png", "omega.png", "side_xz.png",
             "side_yz.png", "thrust.png", "torque.png", "mass.png"} <= names
+    assert not names & {"funnel_states.png", "funnel_errors.png", "funnel_V.png"}  # no funnel
     assert all((tmp_path / "figs" / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
     assert _last_state(out)[2]["seed"] == "4"
 

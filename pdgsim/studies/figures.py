@@ -6,7 +6,8 @@ with the vehicle axis and thrust vectors (Figs. 4.5-4.6), mass, controls. A run 
 with a funnel (any controller: funnel, funnel-MPC, standard MPC, ...; the log's ``funnel``
 record) also gets the 12 states against the reference and the funnel projection band
 x̄_k ± sqrt(Q_kk) (Figs. 4.8-4.19, 4.83-4.94), the tracking error η = x − x̄ against ± sqrt(Q_kk),
-and V(t) = ηᵀQ⁻¹η (3.44) when the controller reported it. matplotlib with the Agg backend: headless.
+and V(t) = ηᵀQ⁻¹η (3.44): as the controller reported it on ``/pdg/funnel``, or else computed
+from the logged state, reference and funnel. matplotlib with the Agg backend: headless.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from guidance.attitude import dcm_body_from_inertial
+from guidance.foh import foh
 from pdgsim.files.runlog import RunLog
 from pdgsim.studies.funnel_figures import lyapunov_plot, state_grid_figure
 from pdgsim.studies.funnelcheck import projection_half_widths
@@ -100,6 +102,29 @@ def _run_what(log: RunLog) -> str:
             f"seed {run.get('seed', '?')}{what}")
 
 
+def lyapunov_series(log: RunLog) -> tuple[np.ndarray, np.ndarray]:
+    """V(t) = ηᵀQ(t)⁻¹η, eq. (3.44), from the log alone: η = x − x̄ of ``/pdg/state`` and
+    ``/pdg/reference`` at the same samples, Q(t) linear between the nodes of the ``funnel``
+    record; only samples within the plan's horizon [t_1, t_N].
+
+    Returns
+    -------
+    t : (M,) s;  V : (M,)  (both empty when the log has no funnel record)
+    """
+    funnel = log.funnel_nodes()
+    t, x = log.series("/pdg/state", "x")
+    t_ref, x_ref = log.series("/pdg/reference", "x_ref")
+    if funnel is None or not len(t) or not len(t_ref):
+        return np.zeros(0), np.zeros(0)
+    _, i_x, i_r = np.intersect1d(t, t_ref, return_indices=True)
+    keep = t_ref[i_r] <= float(funnel["t"][-1]) + 1e-9
+    i_x, i_r = i_x[keep], i_r[keep]
+    eta = x[i_x] - x_ref[i_r]
+    q_t = foh(funnel["t"], funnel["Q"], t_ref[i_r])  # (M, 13, 13)
+    v = np.einsum("ki,ki->k", eta, np.linalg.solve(q_t, eta[..., None])[..., 0])
+    return t_ref[i_r], v
+
+
 def _funnel_states(out: Path, log: RunLog, t: np.ndarray, x: np.ndarray, t_ref: np.ndarray,
                    x_ref: np.ndarray, nodes: dict[str, np.ndarray] | None,
                    funnel: dict) -> list[Path]:
@@ -139,7 +164,8 @@ def write_figures(log: RunLog, out_dir: str | Path) -> list[Path]:
     list of Path
         position, velocity, euler, omega (thesis Figs. 4.1-4.4), side_xz, side_yz (4.5, 4.6),
         mass, thrust, torque; funnel_states and funnel_errors (thesis Figs. 4.8-4.19, 4.83-4.94)
-        when the log has the plan's ``funnel`` record; funnel_V when it has ``/pdg/funnel``.
+        when the log has the plan's ``funnel`` record; funnel_V when it has ``/pdg/funnel`` or
+        the ``funnel`` record (V then from :func:`lyapunov_series`).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -190,19 +216,26 @@ def write_figures(log: RunLog, out_dir: str | Path) -> list[Path]:
     if v_msgs:
         tv = np.array([m["t"] for m in v_msgs], float)
         v = np.array([m["V"] for m in v_msgs], float)
+        v_label = "V(t) reported by the controller"
+    elif funnel is not None:  # e.g. a controller that does not report V: V from the log alone
+        tv, v = lyapunov_series(log)
+        v_label = "V(t) from the logged state, reference and Q"
+    else:
+        tv = v = np.zeros(0)
+    if len(tv):
         fin = v[np.isfinite(v)]
         worst = float(fin.max()) if len(fin) else math.nan
         out_at = tv[~(v <= 1.0)]  # NaN counts as outside
         if not len(out_at):
-            verdict = "V ≤ 1 throughout: the flight stayed in the funnel"
+            verdict = "V ≤ 1 throughout (stayed in the funnel)"
         elif out_at[0] == tv[0]:
-            verdict = f"the flight STARTED OUTSIDE the funnel (V(t0) = {v[0]:.3g})"
+            verdict = f"STARTED OUTSIDE the funnel (V(t0) = {v[0]:.3g})"
         else:
-            verdict = f"V > 1 from t = {out_at[0]:.2f} s: the flight LEFT the funnel"
+            verdict = f"V > 1 from t = {out_at[0]:.2f} s (LEFT the funnel)"
         files.append(lyapunov_plot(
             out / "funnel_V.png", [(tv, v)],
             f"Lyapunov function V(t) = ηᵀQ(t)⁻¹η (3.44), max V = {worst:.3g}: {verdict}\n"
             f"{_run_what(log)}",
-            line_label="V(t) reported by the controller", line_width=1.4, line_alpha=1.0,
+            line_label=v_label, line_width=1.4, line_alpha=1.0,
             node_times=None if funnel is None else funnel["t"]))
     return files

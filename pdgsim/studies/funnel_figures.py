@@ -68,7 +68,7 @@ def lyapunov_plot(path: str | Path, lines: Sequence[tuple[np.ndarray, np.ndarray
     Path written
     """
     path = Path(path)
-    fig, ax = plt.subplots(figsize=(7.5, 4.0))
+    fig, ax = plt.subplots(figsize=(7.5, 4.3), layout="constrained")
     segs = [np.column_stack([t, v]) for t, v in lines if len(t)]
     ax.add_collection(LineCollection(segs, colors="C0", linewidths=line_width, alpha=line_alpha,
                                      label=line_label))
@@ -90,8 +90,7 @@ def lyapunov_plot(path: str | Path, lines: Sequence[tuple[np.ndarray, np.ndarray
     ax.set_ylabel("V [-]")
     ax.set_title(title, fontsize=9)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
+    fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)  # off the data
     fig.savefig(path, dpi=_DPI)
     plt.close(fig)
     return path
