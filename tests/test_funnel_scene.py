@@ -18,7 +18,12 @@ from scipy.spatial.transform import Rotation
 
 from guidance.foh import foh
 from pdgsim.cli import main
-from pdgsim.files.funnel_scene import ellipsoid_sphere, position_projection, quaternion_from_matrix
+from pdgsim.files.funnel_scene import (
+    ellipsoid_sphere,
+    plane_projection,
+    position_projection,
+    quaternion_from_matrix,
+)
 from pdgsim.files.planfile import save_plan
 from pdgsim.files.runlog import read_run
 from pdgsim.runner import run_scenario
@@ -91,6 +96,17 @@ def test_ellipsoid_of_a_hand_made_rotated_diagonal_q() -> None:
     for u in rng.normal(size=(20, 3)):  # so is every point of its surface
         s = u / np.linalg.norm(u)
         assert _projection_value(Q, rot @ (half * s)) == pytest.approx(1.0, rel=1e-9)
+
+
+def test_plane_projection_of_a_hand_made_q() -> None:
+    """Q[[1, 3]][:, [1, 3]] = R(25°) diag(4², 9²) R(25°)ᵀ: a 8 × 18 ellipse turned by 25°."""
+    c, s = np.cos(np.radians(25.0)), np.sin(np.radians(25.0))
+    rot = np.array([[c, -s], [s, c]])
+    Q = np.diag(np.linspace(1.0, 2.0, 13))
+    Q[np.ix_((1, 3), (1, 3))] = rot @ np.diag([16.0, 81.0]) @ rot.T
+    w, h, ang = plane_projection(Q, 1, 3)
+    assert (w, h) == (pytest.approx(8.0), pytest.approx(18.0))
+    assert np.isclose((ang - 25.0 + 90.0) % 180.0 - 90.0, 0.0)  # an axis has no sign
 
 
 @pytest.fixture(scope="module")

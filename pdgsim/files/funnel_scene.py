@@ -1,4 +1,4 @@
-"""The funnel in Foxglove's 3D panel: the position projection of ε_Q as ellipsoids.
+"""The funnel drawn: the position projection of ε_Q as ellipsoids (Foxglove) and ellipses.
 
 The funnel at time t is ε_Q(t) = {x : ηᵀ Q(t)⁻¹ η ≤ 1}, η = x − x̄(t) (the level set V ≤ 1 of
 eq. (3.44)). Its projection onto the position block r = η[1:4] is the ellipsoid
@@ -9,7 +9,8 @@ because the projection P ε of an ellipsoid with shape Q has the shape P Q Pᵀ 
 support function h(d) = sqrt(dᵀ P Q Pᵀ d)). With the eigen-decomposition Q_rr = R diag(λ) Rᵀ
 (R a proper rotation) its semi-axes are sqrt(λ_k) along the columns of R: a
 ``foxglove.SpherePrimitive`` of size (diameters) 2 sqrt(λ) and pose orientation the quaternion
-of R (the sphere's local axes x, y, z are R's columns).
+of R (the sphere's local axes x, y, z are R's columns). The same holds in a coordinate plane
+(η_i, η_j): the ellipse with shape Q[[i, j]][:, [i, j]], drawn on the report's side views.
 """
 
 from __future__ import annotations
@@ -41,6 +42,22 @@ def position_projection(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if np.linalg.det(R) < 0.0:
         R[:, 2] = -R[:, 2]
     return np.sqrt(np.maximum(lam, 0.0)), R
+
+
+def plane_projection(Q: np.ndarray, i: int, j: int) -> tuple[float, float, float]:
+    """The projection of {η : ηᵀQ⁻¹η ≤ 1} onto the coordinate plane (η_i, η_j), as a
+    matplotlib ``Ellipse``: the ellipse with shape Q[[i, j]][:, [i, j]].
+
+    Returns
+    -------
+    width : full length along the first axis;  height : along the second
+    angle_deg : angle of the first axis from the η_i axis towards η_j, degrees
+    """
+    q2 = np.asarray(Q, float)[np.ix_((i, j), (i, j))]
+    lam, vec = np.linalg.eigh(0.5 * (q2 + q2.T))
+    semi = np.sqrt(np.maximum(lam, 0.0))
+    return 2.0 * float(semi[0]), 2.0 * float(semi[1]), math.degrees(math.atan2(vec[1, 0],
+                                                                                vec[0, 0]))
 
 
 def quaternion_from_matrix(R: np.ndarray) -> tuple[float, float, float, float]:
@@ -93,4 +110,5 @@ def ellipsoid_sphere(centre: np.ndarray, Q: np.ndarray,
     }
 
 
-__all__ = ["POSITION", "ellipsoid_sphere", "position_projection", "quaternion_from_matrix"]
+__all__ = ["POSITION", "ellipsoid_sphere", "plane_projection", "position_projection",
+           "quaternion_from_matrix"]

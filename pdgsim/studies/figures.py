@@ -2,7 +2,8 @@
 
 Each figure plots the logged plant signal (solid) against the reference (dashed) and the plan's
 nodes (dots): position, velocity, Euler angles and ω (Figs. 4.1-4.4), the X-Z and Y-Z side views
-with the vehicle axis and thrust vectors (Figs. 4.5-4.6), mass, controls. A run flown on a plan
+with the vehicle axis and thrust vectors (Figs. 4.5-4.6; with a funnel also its projection onto
+the plane at the nodes), mass, controls. A run flown on a plan
 with a funnel (any controller: funnel, funnel-MPC, standard MPC, ...; the log's ``funnel``
 record) also gets the 12 states against the reference and the funnel projection band
 x̄_k ± sqrt(Q_kk) (Figs. 4.8-4.19, 4.83-4.94), the tracking error η = x − x̄ against ± sqrt(Q_kk),
@@ -21,9 +22,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.patches import Ellipse
 
 from guidance.attitude import dcm_body_from_inertial
 from guidance.foh import foh
+from pdgsim.files.funnel_scene import plane_projection
 from pdgsim.files.runlog import RunLog
 from pdgsim.studies.funnel_figures import lyapunov_plot, state_grid_figure
 from pdgsim.studies.funnelcheck import projection_half_widths
@@ -64,6 +67,13 @@ def _side_view(path: Path, log: RunLog, horizontal: int, title: str) -> Path:
     if nodes is not None:
         ax.plot(nodes["x"][:, 1 + horizontal], nodes["x"][:, 3], "C1.--", lw=1.0, ms=5,
                 label="plan")
+    funnel = log.funnel_nodes()
+    if funnel is not None and nodes is not None and len(nodes["t"]) == len(funnel["t"]):
+        for i, q in enumerate(funnel["Q"]):  # the projection of ε_Q(t_i) onto this plane
+            w, h, ang = plane_projection(q, 1 + horizontal, 3)
+            ax.add_patch(Ellipse((nodes["x"][i, 1 + horizontal], nodes["x"][i, 3]), w, h,
+                                 angle=ang, facecolor="C1", edgecolor="C1", alpha=0.15, lw=0.8,
+                                 label="funnel projection at the nodes" if i == 0 else None))
     span = max(np.ptp(x[:, 3]), np.ptp(x[:, 1 + horizontal]), 1.0)
     step = max(1, len(t) // 25)
     k = np.arange(0, min(len(x), len(u)), step)
