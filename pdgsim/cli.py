@@ -18,7 +18,6 @@ COMMANDS = {
     "plan": "reference trajectory by SCvx (and funnel synthesis with --funnel)",
     "run": "fly a controller on a plant and log the run to MCAP",
     "report": "metrics and thesis-style figures from a run log",
-    "campaign": "Monte Carlo campaign over controllers and plants",
 }
 
 
@@ -40,12 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="pdgsim", description="Robust 6-DOF powered-descent guidance testbed")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name, help_text in COMMANDS.items():
-        try:
-            module = importlib.import_module(f"pdgsim.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"pdgsim.commands.{name}":
-                raise
-            continue  # not built yet
+        # every listed command has a module: a missing one is an ImportError here, not a
+        # subcommand that silently disappears from --help
+        module = importlib.import_module(f"pdgsim.commands.{name}")
         p = sub.add_parser(name, help=help_text, description=help_text)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)

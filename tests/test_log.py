@@ -131,41 +131,87 @@ def test_flush_makes_data_readable_before_close(tmp_path) -> None:
     assert read_run(out).complete
 
 
-def test_sigkill_mid_run_keeps_the_data_up_to_the_last_flush(tmp_path) -> None:
+def _live_run(tmp_path: Path, name: str) -> tuple[list[str], Path, list[dict]]:
+    """Command line of a ``--realtime`` run of the 10 s hand plan, its log path, and the states
+    of the same run flown in this process (no pacing), to compare the killed log with."""
     s = load_scenario(SCENARIOS / "thesis.toml")
+    plan = hand_plan(s)
     plan_path = tmp_path / "plan.npz"
-    save_plan(hand_plan(s), plan_path)
-    out = tmp_path / "killed.mcap"
+    save_plan(plan, plan_path)
+    ref = tmp_path / "reference.mcap"
+    run_scenario(s, plan, "open-loop", "analytic", ref)
+    out = tmp_path / f"{name}.mcap"
     cmd = [sys.executable, "-m", "pdgsim", "run", str(SCENARIOS / "thesis.toml"),
            "--controller", "open-loop", "--plant", "analytic", "--plan", str(plan_path),
            "--out", str(out), "--realtime"]
+    return cmd, out, read_run(ref).topic("/pdg/state")
+
+
+def _wait_for_flushed_states(proc: subprocess.Popen, out: Path, n: int) -> int:
+    """Poll the live log until at least ``n`` states are readable (flushed); return how many."""
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline and proc.poll() is None:
+        if out.exists():
+            seen = len(read_run(out).topic("/pdg/state"))
+            if seen >= n:
+                return seen
+        time.sleep(0.05)
+    raise AssertionError(f"the run exited ({proc.poll()}) or stalled before {n} states were flushed")
+
+
+def test_sigkill_mid_run_keeps_the_data_up_to_the_last_flush(tmp_path) -> None:
+    """No wall-clock assertion: what the log showed as flushed before the kill survives it, and
+    what survives is an exact prefix of the same run flown here (bit for bit, another process)."""
+    cmd, out, full = _live_run(tmp_path, "killed")
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 60.0
-        while not out.exists() and time.monotonic() < deadline:
-            time.sleep(0.01)  # the log is created just before the flight starts
-        started = time.monotonic()
-        time.sleep(3.0)
+        # past the first in-flight flush (the header flush has no state); the 10 s realtime run
+        # is far from its end
+        flushed = _wait_for_flushed_states(proc, out, 2)
         os.kill(proc.pid, signal.SIGKILL)
-        flown = time.monotonic() - started
-        proc.wait(timeout=10)
+        proc.wait(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
+            proc.wait()
     assert proc.returncode == -signal.SIGKILL
     log = read_run(out)
-    assert not log.complete and log.run["controller"] == "open-loop"
-    t_last = log.topic("/pdg/state")[-1]["t"]
-    # realtime: sim time = wall time; a flush about once a second loses at most ~1 s
-    assert flown - 1.3 < t_last <= flown + 0.05
+    assert not log.complete and log.error and log.run["controller"] == "open-loop"
+    states = log.topic("/pdg/state")
+    assert flushed <= len(states) < len(full)
+    assert states == full[: len(states)]
     # the report recovers it too
     from pdgsim.cli import main
 
     assert main(["report", str(out), "--json"]) == 0
 
 
+def test_ctrl_c_exits_130_with_a_closed_log(tmp_path) -> None:
+    """SIGINT mid-run: exit 130, one line on stderr, and a log with its footer (complete) whose
+    last event is ``end`` with reason ``interrupted``; its states are a prefix of the full run."""
+    cmd, out, full = _live_run(tmp_path, "interrupted")
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for_flushed_states(proc, out, 2)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["pdgsim run: interrupted"]
+    log = read_run(out)
+    assert log.complete and log.error is None
+    end = log.topic("/pdg/events")[-1]
+    assert end["event"] == "end" and end["reason"] == "interrupted"
+    states = log.topic("/pdg/state")
+    assert 2 <= len(states) < len(full) and states == full[: len(states)]
+
+
 def test_messages_validate_against_their_schemas(disturbed_run) -> None:
-    jsonschema = pytest.importorskip("jsonschema")
+    import jsonschema  # a test dependency (pyproject [test] extra): a failure, never a skip
+
     path, _ = disturbed_run
     checked: dict[str, int] = {}
     with open(path, "rb") as f:
