@@ -224,7 +224,10 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
     check = landing_check(x_c, np.asarray(scenario.target.position),
                           np.asarray(scenario.target.velocity))
     ends = log.events("end")
-    flight = flight_controls(np.append(t_u[1:], np.inf), t[i], log.events("engine_cut"))
+    # hold ends: the next control's time, the last one open (no control at all: a run that
+    # diverged at its first sample)
+    flight = flight_controls(np.append(t_u[1:], np.inf)[: len(t_u)], t[i],
+                             log.events("engine_cut"))
     metrics: dict[str, Any] = {
         "file": log.path,
         "complete": log.complete,
