@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
 from guidance.discretize import foh_discretize
@@ -80,27 +81,32 @@ def test_exact_for_lti_system():
         np.testing.assert_allclose(d.R[k], -d.S[k] * s, rtol=1e-6, atol=1e-8)
 
 
-def test_affine_model_reproduces_the_reference_propagation():
-    """Eq. (3.28) evaluated at the reference gives the nonlinear propagation x(τ_{k+1}): R_k is
-    the remainder of the affine model at the reference, so this holds to round-off for any
-    number of RK4 steps, while the matrices themselves carry the RK4 error."""
-    x, u, s = _reference()
-    scale = np.abs(x[1:]) + 1.0
+def test_remainder_is_the_integral_of_eq_3_29():
+    """R_k = A_k ∫ φ⁻¹(τ, τ_k) R(τ) dτ (3.29) by a second method: scipy's DOP853 at tight
+    tolerance on the forward form r' = A(τ) r + R(τ), r(τ_k) = 0, with x̄(τ) integrated alongside,
+    A = s̄ ∂f/∂x, B = s̄ ∂f/∂u and R(τ) = F(z̄) - A x̄ - B ū - S s̄ = -A x̄ - B ū, the first-order
+    Taylor remainder of (3.22) (F = s f is homogeneous in s, so S s̄ = F(z̄)). The implementation
+    obtains R_k instead as what is left of x(τ_{k+1}) after the other terms of (3.28); the two
+    agree only if A_k, B±_k, S_k and x(τ_{k+1}) are all right."""
+    x, u, s = _reference(n=4)
+    d = foh_discretize(x, u, s, _f, _jac, substeps=64)  # RK4 error ~1e-7 relative
+    h = 1.0 / (len(x) - 1)
+    for k in range(len(x) - 1):
+        def rhs(tau, z, k=k):
+            lam = (tau - k * h) / h
+            ub = (1.0 - lam) * u[k] + lam * u[k + 1]
+            xb, r = z[:13], z[13:]
+            a_c, b_c = _jac(xb, ub)
+            a, b = s * a_c, s * b_c
+            return np.concatenate([s * _f(xb, ub), a @ r - a @ xb - b @ ub])
 
-    def mismatch(substeps):
-        d = foh_discretize(x, u, s, _f, _jac, substeps=substeps)
-        lin = (
-            np.einsum("kij,kj->ki", d.A, x[:-1])
-            + np.einsum("kij,kj->ki", d.Bm, u[:-1])
-            + np.einsum("kij,kj->ki", d.Bp, u[1:])
-            + d.S * s
-            + d.R
-        )
-        return np.max(np.abs(lin - d.x_next) / scale)
-
-    assert mismatch(1) < 1e-12
-    assert mismatch(2) < 1e-12
-    assert mismatch(8) < 1e-12
+        sol = solve_ivp(rhs, (k * h, (k + 1) * h), np.concatenate([x[k], np.zeros(13)]),
+                        method="DOP853", rtol=1e-12, atol=1e-9)
+        assert sol.success
+        x_end, r_end = sol.y[:13, -1], sol.y[13:, -1]
+        scale = np.abs(r_end) + np.abs(x_end) * 1e-6 + 1e-9
+        assert np.max(np.abs(d.R[k] - r_end) / scale) < 2e-6, k
+        assert np.max(np.abs(d.x_next[k] - x_end) / (np.abs(x_end) + 1.0)) < 1e-7, k
 
 
 def test_matrices_are_derivatives_of_the_propagation():

@@ -11,6 +11,7 @@ import dataclasses
 import importlib.util
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -86,8 +87,20 @@ def test_invariance_by_simulation(small_case, nominal):
     assert s.decreasing == sum(r.V_decreasing for r in nominal.runs)
     assert s.violations["thrust"] == 0 and s.violations["torque"] == 0
     assert s.miss_m[0] <= s.miss_m[1] <= s.miss_m[2] <= 4.0
-    text = s.format()
-    assert "V <= 1 throughout" in text and "6 / 6" in text and "violated: speed" in text
+    # V from the states and the plan's own Q at the two ends (an independent evaluation of
+    # (3.44): at t0 and t_f the reference is the plan's node)
+    for run in nominal.runs:
+        for k, i in ((0, 0), (-1, -1)):
+            eta = run.x[i] - plan.x[k]
+            assert run.V[i] == pytest.approx(eta @ np.linalg.solve(plan.Q[k], eta), rel=1e-3,
+                                             abs=1e-6)
+    # the table reports what the runs show (values, not labels)
+    rows = dict(re.split(r"\s{2,}", line.strip(), maxsplit=1) for line in s.format().splitlines()[1:])
+    invariant = sum(float(np.max(r.V)) <= 1.0 for r in nominal.runs)
+    assert rows["V <= 1 throughout"] == f"{invariant} / 6"
+    assert float(rows["max V"]) == pytest.approx(max(float(np.max(r.V)) for r in nominal.runs),
+                                                 rel=1e-3)
+    assert rows["landed (thesis §4.5)"] == f"{sum(r.landing.success for r in nominal.runs)} / 6"
 
 
 def test_funnel_band_at_nodes(small_case):

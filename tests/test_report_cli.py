@@ -48,8 +48,20 @@ def plans(tmp_path_factory) -> dict[str, Path]:
     return {"miss": d / "miss.npz", "hit": d / "hit.npz", "target": d / "target.txt"}
 
 
+def _thesis_criterion(x: np.ndarray, goal_r: np.ndarray, goal_v: np.ndarray) -> dict[str, float]:
+    """Thesis §4.5, written out here: the four margins (≤ 0 is met) of |Δr| ≤ 4 m,
+    each |Δv_i| ≤ 1 m/s, each |Θ_i| ≤ 2°, each |ω_i| ≤ 0.02 rad/s."""
+    return {"position": float(np.sqrt(np.sum((x[1:4] - goal_r) ** 2))) - 4.0,
+            "velocity": float(np.max(np.abs(x[4:7] - goal_v))) - 1.0,
+            "attitude": float(np.max(np.abs(x[7:10]))) * 180.0 / np.pi - 2.0,
+            "omega": float(np.max(np.abs(x[10:13]))) - 0.02}
+
+
 def test_run_then_report_json_agrees_with_the_logged_final_state(plans, tmp_path, capsys) -> None:
-    for name in ("miss", "hit"):
+    """The report's verdict against the criterion evaluated here on the last logged state (read
+    with the plain MCAP reader): the swinging "miss" plan fails (exit 1), the "hit" plan, whose
+    target is its own final state, lands (exit 0)."""
+    for name, lands in (("miss", False), ("hit", True)):
         out = tmp_path / f"{name}.mcap"
         sets = plans["target"].read_text().split("\n") if name == "hit" else []
         args = ["run", THESIS, "--controller", "open-loop", "--plant", "analytic",
@@ -62,17 +74,21 @@ def test_run_then_report_json_agrees_with_the_logged_final_state(plans, tmp_path
         report = json.loads(capsys.readouterr().out)
         t, x, _ = _last_state(out)
         s = load_scenario(THESIS, sets)
-        check = landing_check(x, np.asarray(s.target.position), np.asarray(s.target.velocity))
+        margins = _thesis_criterion(x, np.asarray(s.target.position),
+                                    np.asarray(s.target.velocity))
+        # far from the thresholds either way, so the verdict is not a round-off question
+        assert all(m < -1e-3 for m in margins.values()) is lands, margins
+        assert lands or max(margins.values()) > 0.1, margins
+        assert report["success"] is lands and rc == (0 if lands else 1), (name, margins)
         assert report["criterion_state"]["t"] == pytest.approx(t)
         assert report["criterion_state"]["x"] == x.tolist()
-        assert report["success"] is check.success
-        assert rc == (0 if check.success else 1)
+        assert report["final_errors"]["position_error_m"] == pytest.approx(
+            margins["position"] + 4.0, rel=1e-12)
         assert report["fuel_used_kg"] == pytest.approx(s.initial.mass - x[0])
         assert report["complete"] is True and report["end"]["reason"] == "plan_end"
         assert set(report["max_constraint_violation"]) >= {"mass", "tilt", "thrust", "torque",
                                                            "gimbal_rate", "throttle_rate"}
-    assert report["success"] is True  # the "hit" plan lands by construction
-    assert report["final_errors"]["position_error_m"] < 1e-2
+    assert report["final_errors"]["position_error_m"] < 1e-2  # "hit": on its own final state
 
 
 def test_landing_criterion_thresholds() -> None:
