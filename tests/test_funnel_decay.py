@@ -22,6 +22,7 @@ from pdgsim.studies.funnel_decay import (
     scaled_funnel,
     write_decay_figure,
 )
+from tests.test_funnelcheck import _assert_figure
 
 
 def test_boundary_vdot_matches_finite_differences_of_V(small_case):
@@ -79,7 +80,7 @@ def test_certified_funnel_meets_the_decay_condition_on_the_nonlinear_model(small
         assert fl.V[0] == pytest.approx(1.0, abs=1e-6)
         assert not fl.left
     write_decay_figure(tmp_path / "decay.png", plan, dc, flights)
-    assert (tmp_path / "decay.png").stat().st_size > 10_000
+    _assert_figure(tmp_path / "decay.png")
 
 
 def test_linear_only_funnel_is_left_where_the_check_finds_vdot_positive(small_case):

@@ -8,6 +8,8 @@ case is measured by ``tools/bench_funnel.py``.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -92,7 +94,9 @@ def test_cli_plan_funnel_writes_fields_and_prints_iteration_table(tmp_path, caps
                  "--funnel", "--out", str(out)])
     text = capsys.readouterr().out
     assert code == 0, text
-    assert "funnel it 1: clarabel" in text and "kappa" in text and "entry t0: m " in text
+    # the table's rows, whatever the solver's name and numbers
+    assert re.search(r"funnel it 1: \S+", text) and "kappa" in text
+    assert "entry t0: m " in text
     assert "certificate PASSED" in text
     plan = load_plan(out)
     assert plan.has_funnel and plan.gamma.shape == (5,) and plan.funnel_time_s > 0

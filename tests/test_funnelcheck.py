@@ -32,6 +32,17 @@ from .conftest import ROOT
 RATE_CONSTRAINTS = {"throttle_rate", "gimbal_rate", "gimbal_angle_rate"}
 
 
+def _assert_figure(path) -> None:
+    """A PNG that decodes to a real figure: at least 300 x 200 px and more than 1 % of the pixels
+    drawn (not background); its byte size depends on the PNG encoder and is not asserted."""
+    import matplotlib.image
+
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    img = matplotlib.image.imread(path)
+    assert img.shape[0] >= 200 and img.shape[1] >= 300, img.shape
+    assert np.mean(np.any(img[..., :3] < 0.9, axis=-1)) > 0.01
+
+
 def _tool():
     spec = importlib.util.spec_from_file_location("funnel_study", ROOT / "tools" / "funnel_study.py")
     module = importlib.util.module_from_spec(spec)
@@ -95,7 +106,8 @@ def test_invariance_by_simulation(small_case, nominal):
             assert run.V[i] == pytest.approx(eta @ np.linalg.solve(plan.Q[k], eta), rel=1e-3,
                                              abs=1e-6)
     # the table reports what the runs show (values, not labels)
-    rows = dict(re.split(r"\s{2,}", line.strip(), maxsplit=1) for line in s.format().splitlines()[1:])
+    rows = dict(re.split(r"\s{2,}", line.strip(), maxsplit=1)
+                for line in s.format().splitlines()[1:])
     invariant = sum(float(np.max(r.V)) <= 1.0 for r in nominal.runs)
     assert rows["V <= 1 throughout"] == f"{invariant} / 6"
     assert float(rows["max V"]) == pytest.approx(max(float(np.max(r.V)) for r in nominal.runs),
@@ -151,7 +163,7 @@ def test_figures_written(small_case, nominal, tmp_path):
     assert names == ["funnel_V_analytic_disturbed.png", "funnel_V_analytic_nominal.png",
                      "funnel_states_analytic_disturbed.png", "funnel_states_analytic_nominal.png"]
     for p in files:
-        assert p.stat().st_size > 10_000 and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        _assert_figure(p)
 
 
 def test_tool_runs_and_rejects_a_plan_without_funnel(small_case, tmp_path, capsys):
@@ -195,7 +207,7 @@ def test_tool_decay_mode_prints_the_check_and_rejects_options_it_ignores(small_c
     assert "flights leaving the funnel (V > 1 + 0.001): 0 / 5" in text
     data = json.loads(out_json.read_text())
     assert data["invariant"] and len(data["nodes"]) == 5
-    assert (tmp_path / "funnel_decay.png").stat().st_size > 10_000
+    _assert_figure(tmp_path / "funnel_decay.png")
     for extra in (["--plant", "mujoco"], ["--disturbed"], ["--scale", "0.5"],
                   ["--samples", "10000000"]):
         assert tool.main([str(good), "--decay", *extra]) == 2

@@ -156,7 +156,7 @@ def _wait_for_flushed_states(proc: subprocess.Popen, out: Path, n: int) -> int:
             if seen >= n:
                 return seen
         time.sleep(0.05)
-    raise AssertionError(f"the run exited ({proc.poll()}) or stalled before {n} states were flushed")
+    raise AssertionError(f"the run exited ({proc.poll()}) or stalled before {n} flushed states")
 
 
 def test_sigkill_mid_run_keeps_the_data_up_to_the_last_flush(tmp_path) -> None:
