@@ -15,6 +15,15 @@ SCENARIOS = ROOT / "scenarios"
 SMALL = ["planner.nodes=5", "planner.substeps=16"]
 
 
+def pytest_collection_modifyitems(config, items) -> None:
+    """Every test that needs the session funnel synthesis (:func:`small_case`, about half a
+    minute of Algorithm 1 before its first use) is ``slow``, so ``-m "not slow"`` is a quick loop
+    that never builds it; other long tests carry ``@pytest.mark.slow`` themselves."""
+    for item in items:
+        if "small_case" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.slow)
+
+
 @pytest.fixture
 def thesis_path() -> Path:
     return SCENARIOS / "thesis.toml"

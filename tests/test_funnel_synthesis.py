@@ -66,6 +66,7 @@ def test_controller_law_and_saturation(small_case):
     assert np.linalg.norm(sat.u[:3]) <= scenario.constraints.thrust_max * (1 + 1e-12)
 
 
+@pytest.mark.slow
 def test_robust_variant_infeasible_at_full_bounds_is_a_clean_failure():
     """Thesis §4.2.3: (3.86) at the full disturbance bounds has no solution; the synthesis says
     so with JobFailed instead of crashing."""
@@ -85,6 +86,7 @@ def test_reference_on_the_speed_limit_is_a_clean_failure():
         add_funnel(plan, scenario, verbose=False)
 
 
+@pytest.mark.slow
 def test_cli_plan_funnel_writes_fields_and_prints_iteration_table(tmp_path, capsys):
     from pdgsim.cli import main
 
