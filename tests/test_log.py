@@ -151,10 +151,12 @@ def _wait_for_flushed_states(proc: subprocess.Popen, out: Path, n: int) -> int:
     """Poll the live log until at least ``n`` states are readable (flushed); return how many."""
     deadline = time.monotonic() + 120.0
     while time.monotonic() < deadline and proc.poll() is None:
-        if out.exists():
+        try:
             seen = len(read_run(out).topic("/pdg/state"))
-            if seen >= n:
-                return seen
+        except BadInput:  # not there yet, or created but its magic not yet written
+            seen = 0
+        if seen >= n:
+            return seen
         time.sleep(0.05)
     raise AssertionError(f"the run exited ({proc.poll()}) or stalled before {n} flushed states")
 
