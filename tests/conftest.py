@@ -15,12 +15,17 @@ SCENARIOS = ROOT / "scenarios"
 SMALL = ["planner.nodes=5", "planner.substeps=16"]
 
 
+#: Fixtures that run a funnel synthesis (Algorithm 1) when first used: :func:`small_case` and
+#: the planner-margin case of ``tests/test_funnel_truth_plant.py``.
+SYNTHESIS_FIXTURES = frozenset({"small_case", "margin_case"})
+
+
 def pytest_collection_modifyitems(config, items) -> None:
-    """Every test that needs the session funnel synthesis (:func:`small_case`, about half a
-    minute of Algorithm 1 before its first use) is ``slow``, so ``-m "not slow"`` is a quick loop
-    that never builds it; other long tests carry ``@pytest.mark.slow`` themselves."""
+    """Every test that needs a funnel synthesis fixture (:data:`SYNTHESIS_FIXTURES`, half a
+    minute to minutes of Algorithm 1 each) is ``slow``, so ``-m "not slow"`` is a quick loop that
+    never builds one; other long tests carry ``@pytest.mark.slow`` themselves."""
     for item in items:
-        if "small_case" in getattr(item, "fixturenames", ()):
+        if SYNTHESIS_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
 
 

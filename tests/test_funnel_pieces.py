@@ -177,6 +177,7 @@ def _thesis_form_lmis(t, sol, gamma, A, B, ch, alpha):
     return out
 
 
+@pytest.mark.slow  # one funnel SDP each (20-35 s wall in a loaded full run)
 @pytest.mark.parametrize("multipliers", ["single", "channels"])
 def test_structured_sdp_passes_certificate_and_single_is_the_thesis_lmi(multipliers):
     t, A, B, R, Qb = _small_problem()
@@ -206,6 +207,7 @@ def test_structured_sdp_passes_certificate_and_single_is_the_thesis_lmi(multipli
         assert np.linalg.slogdet(sol.Q[0])[1] >= np.linalg.slogdet(single.Q[0])[1] - 1e-6
 
 
+@pytest.mark.slow  # one funnel SDP each (20-35 s wall in a loaded full run)
 @pytest.mark.parametrize("objective", ["original", "balanced"])
 def test_sdp_solution_passes_independent_certificate(objective):
     t, A, B, R, Qb = _small_problem()
