@@ -12,6 +12,7 @@ A run ends (``/pdg/events`` ``{"event": "end", "reason": ...}``) with one of the
 - ``"settled"``: the plant reported that the vehicle settled on the ground after touchdown;
 - ``"divergence"``: a non-finite state, a non-positive mass, the vehicle farther than
   ``sim.divergence_distance_m`` from the target, or a plant "divergence" event;
+- ``"abort"``: the controller emitted an ``abort`` event (e.g. ``mpc.fallback = "abort"``);
 - ``"wall_time"``: the run took longer than ``sim.wall_time_limit_s`` on the wall clock;
 - ``"interrupted"``: Ctrl-C (the log is closed properly, then the interrupt propagates).
 
@@ -221,8 +222,11 @@ def simulate(
                     if q_rr is not None:  # the funnel's position projection now (Q linear)
                         logger.funnel_slice(t, np.asarray(upd.x_ref, float)[1:4],
                                             foh(plan.t, q_rr, t))
-            for name in upd.events:
-                log_event(t, name, {"source": controller.name})
+            for ev in upd.events:  # a name, or (name, data) with fields for /pdg/events
+                name, data = (ev, {}) if isinstance(ev, str) else ev
+                log_event(t, name, {"source": controller.name, **data})
+                if name == "abort":  # the controller gives up (e.g. mpc.fallback = "abort")
+                    reason = "abort"
             for ev in plant.pop_events():
                 log_event(ev.t, ev.event, {"source": plant.name, **ev.data})
                 if ev.event == "divergence":

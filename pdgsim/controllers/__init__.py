@@ -24,6 +24,8 @@ CONTROLLER_NAMES = ("open-loop", "funnel", "funnel-mpc", "standard-mpc", "recomp
 CONTROLLERS: dict[str, str] = {
     "open-loop": "pdgsim.controllers.open_loop:OpenLoopController",
     "funnel": "pdgsim.controllers.funnel:FunnelController",
+    "funnel-mpc": "pdgsim.controllers.funnel_mpc:FunnelMPCController",
+    "standard-mpc": "pdgsim.controllers.standard_mpc:StandardMPCController",
 }
 
 

@@ -28,6 +28,7 @@ from guidance.funnel.settings import RANGES as FUNNEL_RANGES
 from guidance.funnel.settings import FunnelSettings
 from guidance.landing import MARGIN_MAX
 from guidance.params import Constraints, Environment, PlannerSettings, Vehicle
+from pdgsim.controllers.mpc_settings import MPC_RANGES, MPCSettings, check_mpc_settings
 from pdgsim.controllers.settings import ControlSettings
 from pdgsim.errors import BadInput
 from pdgsim.simulation.plant_settings import PLANT_RANGES, PlantSettings
@@ -113,6 +114,7 @@ SECTIONS: dict[str, type] = {
     "plant": PlantSettings,
     "funnel": FunnelSettings,
     "control": ControlSettings,
+    "mpc": MPCSettings,
 }
 
 #: key → (lower, upper, strict-lower): range checks applied after type checks.
@@ -154,6 +156,7 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     **WIND_RANGES,
     **PLANT_RANGES,
     **FUNNEL_RANGES,
+    **MPC_RANGES,
 }
 _POSITIVE_VECTORS = ("vehicle.inertia",)
 
@@ -394,6 +397,9 @@ def _check_contradictions(s: Scenario) -> None:
     tgt = np.asarray(s.target.position)
     if tgt[2] < 0.0:
         fail("target.position", f"below ground (z = {tgt[2]} m < 0)")
+    bad_mpc = check_mpc_settings(s.extra["mpc"]) if "mpc" in s.extra else None
+    if bad_mpc is not None:
+        fail(*bad_mpc)
 
 
 # ----------------------------------------------------------------------------- output

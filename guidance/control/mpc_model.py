@@ -1,0 +1,100 @@
+"""The LTV error dynamics of the MPC horizon: linearised about the reference and discretised.
+
+On the grid t_i = t_0 + i h (i = 0..N) along the reference (x̄(t), ū(t)) the error dynamics of
+(3.87)/(3.88) are η_{i+1} = A_i η_i + B⁻_i ξ_i + B⁺_i ξ_{i+1} + c_i, by one of
+
+- ``"euler"`` (the thesis, §3.6): forward Euler of the linearisation (3.22) at the grid point,
+  A_i = I + h ∂f/∂x(x̄_i, ū_i), B⁻_i = h ∂f/∂u(x̄_i, ū_i), B⁺_i = 0, c_i = 0 (the controls are held
+  over a step);
+- ``"foh"``: the exact first-order-hold discretisation of the planner, eqs. (3.27)-(3.29)
+  (:func:`guidance.discretize.foh_discretize`, RK4 along the reference), with the controls linear
+  between grid points; c_i = x(t_{i+1}; x̄_i) − x̄_{i+1} is the defect of the linear interpolation
+  of ū against the reference's own FOH (zero unless a plan node falls inside a step).
+
+:func:`extend_reference` continues a plan past its final time as a steady descent (hover thrust),
+so that a horizon reaching beyond t_f keeps its structure (the reference still satisfies the
+dynamics; the controllers shrink the step near t_f, so only short horizons reach past it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidance.discretize import foh_discretize
+from guidance.dynamics import dynamics, jacobians
+from guidance.integrate import rk4_foh
+from guidance.params import ModelParams
+
+
+@dataclass(frozen=True)
+class HorizonModel:
+    """x̄_i (N+1, 13), ū_i (N+1, 6) and the matrices of the error dynamics (N intervals)."""
+
+    x_ref: np.ndarray
+    u_ref: np.ndarray
+    A: np.ndarray
+    Bm: np.ndarray
+    Bp: np.ndarray
+    c: np.ndarray
+
+
+def horizon_model(x_ref: np.ndarray, u_ref: np.ndarray, h: float, p: ModelParams,
+                  method: str = "foh", substeps: int = 2) -> HorizonModel:
+    """Error dynamics about the reference samples ``x_ref``, ``u_ref`` on a grid of step ``h``.
+
+    Parameters
+    ----------
+    x_ref, u_ref : (N+1, 13), (N+1, 6) reference at t_0 … t_N
+    h : step, s
+    p : ModelParams
+    method : ``"foh"`` or ``"euler"`` (module docstring)
+    substeps : RK4 steps per interval of the FOH discretisation
+
+    Returns
+    -------
+    HorizonModel
+    """
+    x_ref = np.asarray(x_ref, float)
+    u_ref = np.asarray(u_ref, float)
+    n = x_ref.shape[0] - 1
+    if method == "euler":
+        a_c, b_c = jacobians(x_ref[:-1], u_ref[:-1], p)
+        A = np.eye(x_ref.shape[1]) + h * a_c
+        Bm = h * b_c
+        return HorizonModel(x_ref, u_ref, A, Bm, np.zeros_like(Bm), np.zeros((n, x_ref.shape[1])))
+    if method != "foh":
+        raise ValueError(f"unknown discretisation {method!r}")
+    disc = foh_discretize(x_ref, u_ref, n * h, lambda x, u: dynamics(x, u, p),
+                          lambda x, u: jacobians(x, u, p), substeps=substeps)
+    return HorizonModel(x_ref, u_ref, disc.A, disc.Bm, disc.Bp, disc.defect(x_ref))
+
+
+def extend_reference(t: np.ndarray, x: np.ndarray, u: np.ndarray, duration: float, step: float,
+                     p: ModelParams, substeps: int = 20
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Plan nodes followed by nodes every ``step`` over ``duration`` past t_f: a steady descent.
+
+    Past t_f the reference keeps the terminal velocity, upright and with ω = 0, under the
+    thrust that cancels gravity, F_B = −m g (as a vector in I = B for Θ = 0) for the mass at
+    the previous node (reached by a first-order hold from ū(t_f)), and no torque (the drag of the terminal velocity is left to the feedback).
+
+    Returns
+    -------
+    t, x, u : the extended node arrays (the plan's nodes first, unchanged)
+    """
+    n_ext = max(1, int(np.ceil(duration / step - 1e-9)))
+    t_out, x_out, u_out = [t], [x], [u]
+    xk = np.array(x[-1], float)
+    uk = np.array(u[-1], float)
+    for k in range(n_ext):
+        tk = t[-1] + step * k
+        u_next = np.concatenate([-xk[0] * p.g, np.zeros(3)])  # hover at the mass at t_k
+        seg = rk4_foh(xk, np.array([tk, tk + step]), np.vstack([uk, u_next]), p,
+                      substeps=substeps)
+        xk, uk = seg[-1], u_next
+        t_out.append([tk + step])
+        x_out.append(xk[None])
+        u_out.append(uk[None])
+    return np.concatenate(t_out), np.vstack(x_out), np.vstack(u_out)

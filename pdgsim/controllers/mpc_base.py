@@ -1,0 +1,242 @@
+"""What funnel-MPC (3.87) and standard MPC (3.88) share as controllers of the runner.
+
+At every MPC update (by default every step h = the plan's node spacing, ``[mpc]
+resolve_every_s``) the controller linearises and discretises the error dynamics along the
+reference over the horizon (:mod:`guidance.control.mpc_model`), writes the numbers into its
+fixed-structure problem (:class:`guidance.control.mpc_qp.LTVMPC`, Clarabel, structure built
+once) and solves it from the measured state, with the rate limits (3.17) from the control now
+applied. Between solves the command is the first-order hold of the MPC solution (its mean over
+the coming control sample, as the open-loop controller holds the plan), saturated
+(:func:`guidance.control.funnel_feedback.saturate`) and, with ``[control] rate_limits = true``,
+rate limited by the same :class:`~pdgsim.simulation.plants.actuators.Actuators` model the funnel
+controller and the MuJoCo plant use.
+
+The horizon is N steps of h from the current time. Near the end the step shrinks so that the
+horizon ends at the plan's final time t_f (h_t = (t_f − t)/N, not below the control sample, and
+the solves come every h_t): the terminal constraint is then the funnel at t_f, where the landing
+is judged. What still reaches past t_f (the last few samples, and the settling time on MuJoCo)
+runs along the reference continued as a steady descent
+(:func:`guidance.control.mpc_model.extend_reference`) with Q(t) held at Q(t_f), so the problem
+keeps its structure to the end.
+
+A failed solve (any Clarabel status but ``Solved``/``AlmostSolved``: infeasible, iteration or
+time limit, numerical error) is logged on ``/pdg/events`` as ``mpc_infeasible`` with the
+solver status, and the controller flies by ``[mpc] fallback``: ``"previous"`` keeps flying the
+rest of the last good solution (then its last control), ``"funnel"`` flies the funnel feedback
+law (3.66) until the next good solve, ``"abort"`` emits ``abort`` (the runner ends the run).
+A failure before any good solution falls back to the funnel law under ``"previous"`` too.
+
+``/pdg/solver`` carries at every update: ``solved`` (an MPC solve happened), and at a solve
+``mpc_status`` (Clarabel), ``iterations``, ``qp_time_s`` (Clarabel), ``assembly_time_s``,
+``model_time_s``, ``cost``, ``terminal_slack``, ``V``; ``status`` is the Clarabel status at a
+solve, ``"hold"`` between solves, ``"fallback"`` while a fallback flies.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from guidance.control.funnel_feedback import funnel_law, saturate
+from guidance.control.mpc_model import extend_reference, horizon_model
+from guidance.control.mpc_qp import LTVMPC, Horizon, MPCLimits, MPCSolution
+from guidance.foh import foh
+from guidance.funnel.reference import dense_reference
+from guidance.params import model_params
+from pdgsim.controllers.base import ControlUpdate
+from pdgsim.controllers.mpc_settings import MPCSettings
+from pdgsim.controllers.open_loop import foh_hold_mean
+from pdgsim.errors import BadInput
+from pdgsim.files.planfile import Plan
+from pdgsim.files.scenario import Scenario
+from pdgsim.simulation.plants.actuators import ActuatorLimits, Actuators
+
+_RATE_TOL = 1e-9
+#: Longest RK4 step of the FOH discretisation of a horizon step, s.
+_RK4_STEP_S = 0.25
+
+
+class MPCController:
+    """Base of the MPC controllers; subclasses set the cost factors and the terminal set.
+
+    Parameters
+    ----------
+    plan : Plan with a funnel (Q for funnel-MPC, K_N and the fallback law for both)
+    scenario : Scenario (``[mpc]``, ``[constraints]``, ``[control]``, ``sim.sample_rate_hz``)
+    rate_limits : bool or None
+        Limit the command by the actuator model; ``None``: ``[control] rate_limits``.
+    **options
+        Override ``[mpc]`` keys (e.g. ``horizon=6``, ``fallback="funnel"``).
+    """
+
+    name = "mpc"
+    default_horizon = 4
+    terminal_kind: str | None = "ellipsoid"
+
+    def __init__(self, plan: Plan, scenario: Scenario, rate_limits: bool | None = None,
+                 **options: Any):
+        if not plan.has_funnel:
+            raise BadInput(f"--plan: the {self.name} controller needs a plan with a funnel "
+                           "(pdgsim plan SCENARIO --funnel --out plan.npz)")
+        base = scenario.extra.get("mpc") or MPCSettings()
+        unknown = set(options) - set(MPCSettings.__dataclass_fields__)
+        if unknown:
+            raise BadInput(f"{self.name}: unknown option(s) {', '.join(sorted(unknown))}")
+        self.settings = s = MPCSettings(**{**base.__dict__, **options})
+        self.p = model_params(scenario.vehicle, scenario.environment)
+        self.t_nodes = np.asarray(plan.t, float)
+        self.t_f = float(self.t_nodes[-1])
+        self.N = int(s.horizon or self.default_horizon)
+        self.h = float(s.step_s or (self.t_f - self.t_nodes[0]) / (len(self.t_nodes) - 1))
+        self.resolve = self.h if s.resolve_every_s is None else float(s.resolve_every_s)
+        self.period = 1.0 / scenario.sim.sample_rate_hz
+        self.method = s.discretization
+        self.Q = np.asarray(plan.Q, float)
+        self.K = np.asarray(plan.K, float)
+        self.law = funnel_law(plan.t, plan.x, plan.u, plan.Q, plan.Y, self.p)
+        te, xe, ue = extend_reference(self.t_nodes, np.asarray(plan.x, float),
+                                      np.asarray(plan.u, float), (self.N + 1) * self.h, self.h,
+                                      self.p)
+        self.ref = dense_reference(te, xe, ue, self.p, substeps=20)
+        self.constraints = scenario.constraints
+        self.limits = MPCLimits.from_constraints(scenario.constraints, scenario.vehicle.dry_mass)
+        self.problem = self._make_problem()
+        self.actuators: Actuators | None = None
+        if rate_limits is None:
+            rate_limits = getattr(scenario.extra.get("control"), "rate_limits", False)
+        if rate_limits:
+            form = getattr(scenario.extra.get("plant"), "rate_limits", "thesis")
+            self.actuators = Actuators(
+                ActuatorLimits.from_constraints(scenario.constraints, rate_form=form))
+        self._reset()
+
+    # ------------------------------------------------------------------ subclass hooks
+    def _make_problem(self) -> LTVMPC:
+        s = self.settings
+        return LTVMPC(self.N, self.limits, euler=self.method == "euler",
+                      terminal=self.terminal_kind, n_facets=self._n_facets(),
+                      soft=s.terminal == "soft", penalty=s.terminal_penalty,
+                      input_weight=s.input_weight, tol_gap=s.tol_gap, tol_feas=s.tol_feas,
+                      max_iterations=s.max_iterations, time_limit_s=s.time_limit_s)
+
+    def _n_facets(self) -> int:
+        return 0
+
+    def _cost_and_terminal(self, t_grid: np.ndarray) -> dict[str, np.ndarray | None]:
+        """``G`` (N, 13, 13) and the terminal data of :class:`Horizon` for grid ``t_grid``."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ helpers
+    def Q_at(self, t: np.ndarray) -> np.ndarray:
+        """Q(t), linear between nodes, held outside [t_0, t_f], shape (len(t), 13, 13)."""
+        tq = np.clip(np.atleast_1d(np.asarray(t, float)), self.t_nodes[0], self.t_f)
+        k = np.clip(np.searchsorted(self.t_nodes, tq, side="right") - 1, 0,
+                    len(self.t_nodes) - 2)
+        lam = ((tq - self.t_nodes[k]) / (self.t_nodes[k + 1] - self.t_nodes[k]))[:, None, None]
+        return (1.0 - lam) * self.Q[k] + lam * self.Q[k + 1]
+
+    def _reset(self) -> None:
+        self._t_prev: float | None = None
+        self._next_solve = -math.inf
+        self._sol_t: np.ndarray | None = None  # grid of the last good solution
+        self._sol_u: np.ndarray | None = None
+        self._mode = "mpc"  # "mpc" | "funnel" | "aborted"
+        self._u_last: np.ndarray | None = None
+        if self.actuators is not None:
+            self.actuators.reset()
+
+    def horizon(self, t: float, x: np.ndarray) -> Horizon:
+        """The problem data at time ``t`` from the measured state ``x``."""
+        h = self.step_at(t)
+        t_grid = t + h * np.arange(self.N + 1)
+        model = horizon_model(self.ref.x(t_grid), self.ref.u(t_grid), h, self.p,
+                              self.method, substeps=max(2, math.ceil(h / _RK4_STEP_S)))
+        m = self.problem.M
+        return Horizon(eta0=np.asarray(x, float) - model.x_ref[0], x_ref=model.x_ref,
+                       u_ref=model.u_ref[:m + 1], A=model.A, Bm=model.Bm, Bp=model.Bp,
+                       c=model.c, h=h, hold_s=self.period, u_prev=self._u_last,
+                       **self._cost_and_terminal(t_grid))
+
+    def step_at(self, t: float) -> float:
+        """Step of the horizon at ``t``: h, shortened so that t + N h_t ≤ t_f near the end (never
+        below the control sample)."""
+        return max(min(self.h, (self.t_f - t) / self.N), self.period)
+
+    def solve(self, t: float, x: np.ndarray) -> tuple[MPCSolution, float]:
+        """One MPC solve at ``t`` (model time returned separately)."""
+        t0 = time.perf_counter()
+        hz = self.horizon(t, x)
+        t1 = time.perf_counter()
+        return self.problem.solve(hz), t1 - t0
+
+    def _command_from_solution(self, t: float) -> np.ndarray:
+        b = t + self.period
+        tg, ug = self._sol_t, self._sol_u
+        if b <= tg[-1]:
+            return foh_hold_mean(tg, ug, t, b)
+        return foh(tg, ug, min(t, tg[-1]))
+
+    # ------------------------------------------------------------------ the protocol
+    def update(self, t: float, x: np.ndarray) -> ControlUpdate:
+        """Solve when due, else hold the FOH of the last solution; limit; report."""
+        start = time.perf_counter()
+        if self._t_prev is None or t <= self._t_prev:
+            self._reset()
+        x = np.asarray(x, float)
+        x_ref = self.law.reference.x(min(t, self.t_f))
+        u_ref = self.law.reference.u(min(t, self.t_f))
+        V = self.law.lyapunov(min(t, self.t_f), x)
+        events: list[Any] = []
+        info: dict[str, Any] = {"solved": False}
+        status = "hold"
+        if self._mode != "aborted" and t >= self._next_solve - 1e-9:
+            h_t = self.step_at(t)
+            self._next_solve = (t + min(self.resolve, h_t)) if self.resolve > 0 else t
+            sol, model_time = self.solve(t, x)
+            status = sol.status
+            info.update(solved=True, mpc_status=sol.status, iterations=sol.iterations,
+                        qp_time_s=sol.solve_time_s, assembly_time_s=sol.assembly_time_s,
+                        model_time_s=model_time, cost=sol.cost, terminal_slack=sol.slack, V=V)
+            if sol.ok:
+                self._sol_t = t + h_t * np.arange(sol.u.shape[0])
+                self._sol_u = sol.u
+                self._mode = "mpc"
+            else:
+                fb = self.settings.fallback
+                events.append(("mpc_infeasible", {"solver_status": sol.status,
+                                                  "fallback": fb, "iterations": sol.iterations}))
+                if fb == "abort":
+                    self._mode = "aborted"
+                    events.append(("abort", {"reason": f"MPC solve failed ({sol.status})"}))
+                elif fb == "funnel" or self._sol_u is None:
+                    self._mode = "funnel"
+                    events.append(("fallback", {"to": "funnel"}))
+                else:
+                    events.append(("fallback", {"to": "previous"}))
+                info["fallback"] = fb
+        if self._mode == "funnel" or (self._mode == "aborted" and self._sol_u is None):
+            b = min(t + self.period, self.t_f)
+            u_ff = foh_hold_mean(self.t_nodes, self.law.reference.u_nodes, t, b) if b > t \
+                else None
+            u_cmd, *_ = self.law.control(min(t, self.t_f), x, u_ff)
+            if status == "hold":
+                status = "fallback"
+        else:
+            u_cmd = self._command_from_solution(t)
+            if status == "hold" and info.get("fallback") is None and self._mode != "mpc":
+                status = "fallback"
+        u, saturated = saturate(u_cmd, self.constraints)
+        limited = False
+        if self.actuators is not None:
+            u_rate = self.actuators.update(u, self.period)
+            limited = bool(np.abs(u_rate - u).max() > _RATE_TOL * max(1.0, np.abs(u).max()))
+            u = u_rate
+        self._u_last = u.copy()
+        self._t_prev = float(t)
+        info.update(saturated=saturated, rate_limited=limited, mode=self._mode)
+        return ControlUpdate(u=u, x_ref=x_ref, u_ref=u_ref, status=status,
+                             solve_time_s=time.perf_counter() - start, V=V, info=info,
+                             events=tuple(events))

@@ -1,0 +1,108 @@
+"""Settings of the MPC controllers: the ``[mpc]`` table of a scenario file.
+
+Read by ``funnel-mpc`` (eq. 3.87) and ``standard-mpc`` (eq. 3.88) when they are built for a run.
+Types are checked by the scenario loader (field types), ranges by :data:`MPC_RANGES`, the
+string choices and the weight vectors by :func:`check_mpc_settings` (called from
+``pdgsim.files.scenario``), so every bad value is one line naming the key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: Discretisations of the LTV error dynamics (guidance.control.mpc_qp).
+DISCRETIZATIONS = ("foh", "euler")
+#: What the controller flies when an MPC solve fails.
+FALLBACKS = ("previous", "funnel", "abort")
+#: Terminal constraint handling.
+TERMINALS = ("soft", "hard")
+
+_13 = tuple[float, float, float, float, float, float, float, float, float, float, float, float,
+            float]
+_6 = tuple[float, float, float, float, float, float]
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """MPC options (``[mpc]`` table).
+
+    Attributes
+    ----------
+    horizon : int or None
+        Steps N of the horizon; default (``false``/unset) 4 for ``funnel-mpc`` (thesis §4.3) and
+        10 for ``standard-mpc``.
+    step_s : float or None
+        Step h of the horizon, s; default the plan's node spacing.
+    resolve_every_s : float or None
+        Time between MPC solves, s; default one step h (every node). ``0`` solves at every
+        control sample.
+    terminal_weight : float
+        w_N of eq. (3.87).
+    input_weight : float
+        Scalar in front of W_U = diag(1/F_max², …, 1/τ_max², …) (each input normalised by its
+        range, the thesis's equal preponderance), on the input increments Δu.
+    state_weights : 13 floats
+        Diagonal of W_X of eq. (3.88) (standard MPC), SI units.
+    discretization : str
+        ``"foh"`` (exact first-order hold of the linearisation, default) or ``"euler"`` (forward
+        Euler, the thesis).
+    terminal : str
+        ``"soft"`` (default): the terminal constraint x_N ∈ ε_Q(t_N) (or X_N) is relaxed by a
+        slack σ ≥ 0 with the exact penalty ``terminal_penalty``·σ, so a start outside the funnel
+        still has a solution (σ = 0 whenever the hard constraint is feasible and the penalty
+        is large enough); ``"hard"``: the thesis formulation.
+    terminal_penalty : float
+        Penalty on the terminal slack σ.
+    fallback : str
+        On a failed solve: ``"previous"`` (the rest of the last good solution, thesis),
+        ``"funnel"`` (the funnel feedback law (3.66)) or ``"abort"`` (end the run).
+    tol_gap, tol_feas : float
+        Clarabel duality-gap (absolute and relative) and feasibility tolerances.
+    max_iterations : int
+        Clarabel iteration limit.
+    time_limit_s : float or None
+        Clarabel time limit per solve (``false``: none).
+    """
+
+    horizon: int | None = None
+    step_s: float | None = None
+    resolve_every_s: float | None = None
+    terminal_weight: float = 10.0
+    input_weight: float = 1.0
+    state_weights: _13 = (1e-4, 1e-2, 1e-2, 1e-2, 0.25, 0.25, 0.25, 100.0, 100.0, 100.0,
+                          400.0, 400.0, 400.0)
+    discretization: str = "foh"
+    terminal: str = "soft"
+    terminal_penalty: float = 1.0e3
+    fallback: str = "previous"
+    tol_gap: float = 1.0e-6
+    tol_feas: float = 1.0e-6
+    max_iterations: int = 50
+    time_limit_s: float | None = None
+
+
+#: ``_RANGES`` entries for the ``[mpc]`` table: key -> (lo, hi, strict-lo).
+MPC_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
+    "mpc.horizon": (1, 200, False),
+    "mpc.step_s": (0.0, None, True),
+    "mpc.resolve_every_s": (0.0, None, False),
+    "mpc.terminal_weight": (0.0, None, False),
+    "mpc.input_weight": (0.0, None, False),
+    "mpc.terminal_penalty": (0.0, None, True),
+    "mpc.tol_gap": (0.0, 1.0, True),
+    "mpc.tol_feas": (0.0, 1.0, True),
+    "mpc.max_iterations": (1, 10000, False),
+    "mpc.time_limit_s": (0.0, None, True),
+}
+
+
+def check_mpc_settings(s: MPCSettings) -> tuple[str, str] | None:
+    """The first invalid choice of ``s`` as (key, reason), or None when all are valid."""
+    for key, value, allowed in (("discretization", s.discretization, DISCRETIZATIONS),
+                                ("terminal", s.terminal, TERMINALS),
+                                ("fallback", s.fallback, FALLBACKS)):
+        if value not in allowed:
+            return f"mpc.{key}", f"must be one of {', '.join(map(repr, allowed))} (got {value!r})"
+    if min(s.state_weights) < 0.0:
+        return "mpc.state_weights", f"every element must be >= 0 (got {list(s.state_weights)})"
+    return None
