@@ -24,11 +24,10 @@ F_min ≤ F̄ᵀF / ‖F̄‖ (3.15); gimbal cone ‖F_xy‖ ≤ tan δ_max F_z 
 rates (3.17) over an interval of length Δt: |ΔF_z| ≤ Ḟ_max Δt and ‖ΔF_xy‖ ≤ δ̇_max Δt F_z with F_z
 at both ends of the interval (as the planner and the actuator model impose it).
 
-:class:`LTVMPC` fixes the structure (variables, rows, cones) once; :meth:`LTVMPC.solve` writes the
-numbers of one horizon and solves it with Clarabel through
-:class:`guidance.conic.ClarabelSession`, which builds the solver (KKT pattern, symbolic
-factorisation) at the first solve and afterwards only passes the new coefficients to
-``DefaultSolver.update``. No modelling layer is involved.
+:class:`LTVMPC` fixes the structure (variables, the term pattern of every row, cones) once;
+:meth:`LTVMPC.solve` writes the numbers of one horizon. Clarabel (KKT pattern, symbolic
+factorisation) is built at the first solve; later solves only pass the new coefficients and
+constants to ``DefaultSolver.update``. No modelling layer is involved.
 """
 
 from __future__ import annotations
@@ -39,7 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidance.conic import NONNEG, SOC, ZERO, ClarabelSession, ConicProgram, default_settings
+import clarabel
+import scipy.sparse as sp
+
+from guidance.conic import NONNEG, SOC, ZERO, _CscPattern, default_settings
 from guidance.params import Constraints
 
 NX, NU = 13, 6
@@ -127,13 +129,27 @@ class MPCSolution:
         return self.status in ("Solved", "AlmostSolved")
 
 
-def _rows(idx_blocks, coef_blocks):
-    """Stack term slots of equal row counts side by side (helper for ConicProgram.add)."""
-    return np.hstack(idx_blocks), np.hstack(coef_blocks)
+class _Block:
+    """Rows of one cone: term indices (m, t) fixed at construction; numbers written per solve."""
+
+    __slots__ = ("cone", "idx", "dim", "keep", "scale")
+
+    def __init__(self, cone: str, idx: np.ndarray, dim: int | None = None):
+        self.cone = cone
+        self.idx = np.atleast_2d(np.asarray(idx, dtype=np.int64))
+        self.dim = self.idx.shape[0] if dim is None else dim
+        self.keep = self.idx >= 0
+        self.scale: np.ndarray | None = None
 
 
 class LTVMPC:
     """The fixed-structure LTV MPC problem of the module docstring.
+
+    The variables, the term pattern of every row and the cones are fixed at construction. The
+    first :meth:`solve` also fixes a positive scale per row (per cone for an SOC: the cone is
+    unchanged), from the largest coefficient of the row as :class:`guidance.conic.ConicProgram`
+    does, and builds the Clarabel solver; every later solve only writes the new coefficients
+    and constants (``DefaultSolver.update(A=..., b=...)``); the cost does not change.
 
     Parameters
     ----------
@@ -154,10 +170,10 @@ class LTVMPC:
                  time_limit_s: float | None = None):
         if terminal not in ("ellipsoid", "polytope", None):
             raise ValueError(f"unknown terminal constraint {terminal!r}")
-        self.N = int(n_steps)
-        self.M = self.N - 1 if euler else self.N
+        self.N = N = int(n_steps)
+        self.M = M = N - 1 if euler else N
         self.euler = euler
-        self.limits = limits
+        self.limits = lim = limits
         self.terminal = terminal
         self.n_facets = int(n_facets)
         self.soft = soft and terminal is not None
@@ -166,239 +182,270 @@ class LTVMPC:
         tq = limits.torque_max if limits.torque_max > 0 else 1.0
         self.s_u = np.array([limits.thrust_max] * 3 + [tq] * 3)
         settings = default_settings()
-        # the rows are equilibrated by ConicProgram and the variables scaled by D_X, D_U:
-        # Clarabel's own equilibration only costs iterations here (16 → 11 on the thesis case)
+        # the rows are equilibrated here and the variables scaled by D_X, D_U: Clarabel's own
+        # equilibration only costs iterations (16 → 11 on the thesis case)
         settings.equilibrate_enable = False
         settings.tol_gap_abs = settings.tol_gap_rel = tol_gap
         settings.tol_feas = tol_feas
         settings.max_iter = int(max_iterations)
         if time_limit_s is not None:
             settings.time_limit = float(time_limit_s)
-        self._session = ClarabelSession(settings)
+        self.settings = settings
+        self._solver = None
 
-    # ------------------------------------------------------------------ assembly
-    def program(self, hz: Horizon) -> tuple[ConicProgram, dict[str, np.ndarray]]:
-        """The conic program of horizon ``hz`` and its variable indices."""
-        N, M, lim = self.N, self.M, self.limits
-        pr = ConicProgram()
-        xi = pr.variable(M + 1, NU)  # ξ_i / D_U, i = 0..M
-        eta = pr.variable(N, NX)  # η_i / D_X, i = 1..N (row i-1)
-        w = pr.variable(N, NX)  # G_i η_i
-        d = pr.variable(M + 1, NU)  # (u_i − u_{i−1}) / s_u
-        sig = pr.variable(1) if self.soft else None
-        xr, ur = hz.x_ref, hz.u_ref
-        one = np.ones((1, 1))
+        # ---- variables
+        n = 0
 
-        # cost
-        pr.add_quadratic(w, 1.0)
-        pr.add_quadratic(d, self.input_weight)
-        if sig is not None:
-            pr.add_linear(sig, self.penalty)
-            pr.add(NONNEG, sig[:, None], one, [0.0])
+        def var(*shape):
+            nonlocal n
+            size = int(np.prod(shape))
+            out = np.arange(n, n + size).reshape(shape)
+            n += size
+            return out
 
-        # w_i = G_i D_X η̃_i
-        for i in range(N):
-            gd = hz.G[i] * D_X[None, :]
-            idx, coef = _rows([w[i][:, None], np.broadcast_to(eta[i], (NX, NX))],
-                              [np.ones((NX, 1)), -gd])
-            pr.add(ZERO, idx, coef, np.zeros(NX))
+        self.xi = xi = var(M + 1, NU)  # ξ_i / D_U, i = 0..M
+        self.eta = eta = var(N, NX)  # η_i / D_X, i = 1..N (row i-1)
+        self.w = w = var(N, NX)  # G_i η_i
+        self.d = d = var(M + 1, NU)  # (u_i − u_{i−1}) / s_u
+        self.sig = var(1) if self.soft else None
+        self.n = n
+        pd = np.zeros(n)
+        pd[w.ravel()] = 2.0
+        pd[d.ravel()] = 2.0 * self.input_weight
+        self._p = sp.csc_matrix((pd, np.arange(n), np.arange(n + 1)), shape=(n, n))
+        self._q = np.zeros(n)
+        if self.sig is not None:
+            self._q[self.sig] = self.penalty
 
-        # d_i = (ū_i + D_U ξ̃_i − ū_{i−1} − D_U ξ̃_{i−1}) / s_u, u_{−1} = u_prev (or ū_0)
-        k = D_U / self.s_u
-        u_prev = ur[0] if hz.u_prev is None else np.asarray(hz.u_prev, float)
-        for i in range(M + 1):
-            prev_idx = xi[i - 1][:, None] if i > 0 else np.full((NU, 1), -1)
-            du_ref = (ur[i] - (ur[i - 1] if i > 0 else u_prev)) / self.s_u
-            idx, coef = _rows([d[i][:, None], xi[i][:, None], prev_idx],
-                              [np.ones((NU, 1)), -k[:, None], k[:, None]])
-            pr.add(ZERO, idx, coef, -du_ref)
-
-        # dynamics: D_X η̃_{i+1} − A_i D_X η̃_i − B⁻_i D_U ξ̃_i − B⁺_i D_U ξ̃_{i+1} = c_i (+ A_0 η_0)
-        for i in range(N):
-            blocks_i = [eta[i][:, None]]
-            blocks_c = [D_X[:, None]]
-            if i > 0:
-                blocks_i.append(np.broadcast_to(eta[i - 1], (NX, NX)))
-                blocks_c.append(-hz.A[i] * D_X[None, :])
-            blocks_i.append(np.broadcast_to(xi[i], (NX, NU)))
-            blocks_c.append(-hz.Bm[i] * D_U[None, :])
-            if not self.euler:
-                blocks_i.append(np.broadcast_to(xi[i + 1], (NX, NU)))
-                blocks_c.append(-hz.Bp[i] * D_U[None, :])
-            const = -hz.c[i] - (hz.A[0] @ hz.eta0 if i == 0 else 0.0)
-            idx, coef = _rows(blocks_i, blocks_c)
-            pr.add(ZERO, idx, coef, const)
-
-        self._state_constraints(pr, eta, xr[1:])
-        self._input_constraints(pr, xi, ur)
-        self._rate_constraints(pr, xi, ur, hz, u_prev)
-        self._terminal(pr, eta[N - 1], sig, hz)
-        return pr, {"xi": xi, "eta": eta, "w": w, "d": d, "sig": sig}
-
-    def _state_constraints(self, pr: ConicProgram, eta: np.ndarray, xr: np.ndarray) -> None:
-        """(3.10)-(3.13) on x_1 … x_N, all steps in one block per constraint."""
-        lim, N = self.limits, self.N
-
-        def comp(j):  # (N, 1) index and coefficient of component j of x_i = x̄_i + D_X η̃_i
-            return eta[:, j:j + 1], np.full((N, 1), D_X[j])
-
-        def soc(head_const, head_term, parts):
-            """Rows [head; parts...] per step, interleaved: (N·dim) rows, 1 term each."""
-            dim = 1 + len(parts)
-            idx = np.full((N, dim, 1), -1)
-            coef = np.zeros((N, dim, 1))
-            const = np.zeros((N, dim))
-            const[:, 0] = head_const
-            if head_term is not None:
-                idx[:, 0], coef[:, 0] = head_term
-            for r, (term, c0) in enumerate(parts, start=1):
-                idx[:, r], coef[:, r] = term
-                const[:, r] = c0
-            pr.add(SOC, idx.reshape(N * dim, 1), coef.reshape(N * dim, 1),
-                   const.ravel(), dim=dim)
-
-        i_m, c_m = comp(0)
-        pr.add(NONNEG, i_m, c_m, xr[:, 0] - lim.dry_mass)
+        # ---- rows (order = order of numbers())
+        B = self.blocks = []
+        neg = lambda k: np.full((k, 1), -1)  # noqa: E731
+        if self.sig is not None:
+            B.append(_Block(NONNEG, self.sig[:, None]))
+        for i in range(N):  # w_i − G_i D_X η̃_i = 0
+            B.append(_Block(ZERO, np.hstack([w[i][:, None], np.broadcast_to(eta[i], (NX, NX))])))
+        for i in range(M + 1):  # d_i − k ξ̃_i + k ξ̃_{i−1} = Δū_i / s_u
+            prev = xi[i - 1][:, None] if i > 0 else neg(NU)
+            B.append(_Block(ZERO, np.hstack([d[i][:, None], xi[i][:, None], prev])))
+        for i in range(N):  # dynamics
+            cols = [eta[i][:, None], np.broadcast_to(eta[i - 1] if i > 0 else -1, (NX, NX)),
+                    np.broadcast_to(xi[i], (NX, NU))]
+            if not euler:
+                cols.append(np.broadcast_to(xi[i + 1], (NX, NU)))
+            B.append(_Block(ZERO, np.hstack(cols)))
+        # state constraints on x_1..x_N
+        B.append(_Block(NONNEG, eta[:, 0:1]))  # mass
         if lim.speed_max is not None:
-            soc(lim.speed_max, None, [(comp(j), xr[:, j]) for j in (4, 5, 6)])
+            B.append(_Block(SOC, np.column_stack([neg(N), eta[:, 4:7]]).reshape(-1, 1), 4))
+        if lim.approach_max is not None:
+            B.append(_Block(SOC, np.column_stack([eta[:, 3:4], eta[:, 1:4]]).reshape(-1, 1), 4))
+        if lim.tilt_max is not None:
+            B.append(_Block(SOC, np.column_stack([neg(N), eta[:, 7:9]]).reshape(-1, 1), 3))
+        if lim.omega_max is not None:
+            B.append(_Block(NONNEG, np.concatenate([eta[:, 10:13], eta[:, 10:13]]).reshape(-1, 1)))
+        # input constraints on u_0..u_M
+        f_idx = xi[:, 0:3]
+        B.append(_Block(SOC, np.column_stack([neg(M + 1), f_idx]).reshape(-1, 1), 4))  # F_max
+        B.append(_Block(NONNEG, f_idx))  # F_min (3.15)
+        if lim.gimbal_max is not None:
+            B.append(_Block(SOC, f_idx[:, [2, 0, 1]].reshape(-1, 1), 3))
+        B.append(_Block(NONNEG, np.concatenate([xi[:, 3:6], xi[:, 3:6]]).reshape(-1, 1)))
+        # rates: intervals (u_prev → u_0), (u_i → u_{i+1})
+        self._has_rates = lim.throttle_rate_max is not None or lim.gimbal_rate_max is not None
+        if self._has_rates:
+            to = xi[0:M + 1]
+            frm = np.vstack([np.full((1, NU), -1), xi[0:M]])
+            self._pair_to, self._pair_from = to, frm
+            if lim.throttle_rate_max is not None:
+                ia = np.column_stack([to[:, 2], frm[:, 2]])
+                B.append(_Block(NONNEG, np.concatenate([ia, ia])))
+            if lim.gimbal_rate_max is not None:
+                ix = np.column_stack([to[:, 0], frm[:, 0]])
+                iy = np.column_stack([to[:, 1], frm[:, 1]])
+                for fz in (frm[:, 2], to[:, 2]):
+                    head = np.column_stack([fz, np.full(M + 1, -1)])
+                    B.append(_Block(SOC, np.stack([head, ix, iy], axis=1).reshape(-1, 2), 3))
+        eta_n = eta[N - 1]
+        if terminal == "ellipsoid":
+            head = np.full((1, NX + 1), -1)
+            if self.sig is not None:
+                head[0, 0] = self.sig[0]
+            body = np.hstack([neg(NX), np.broadcast_to(eta_n, (NX, NX))])
+            B.append(_Block(SOC, np.vstack([head, body]), NX + 1))
+        elif terminal == "polytope":
+            idx = np.broadcast_to(eta_n, (self.n_facets, NX))
+            if self.sig is not None:
+                idx = np.hstack([idx, np.full((self.n_facets, 1), self.sig[0])])
+            B.append(_Block(NONNEG, idx))
+        self._rows_m = sum(b.idx.shape[0] for b in B)
+
+    # ------------------------------------------------------------------ numbers
+    def numbers(self, hz: Horizon) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(coef (m, t), const (m,)) of every block, in the order of :attr:`blocks`; each row
+        is e = Σ coef z + const, constrained to its cone."""
+        N, M, lim = self.N, self.M, self.limits
+        xr, ur = hz.x_ref[1:], hz.u_ref
+        out: list[tuple[np.ndarray, np.ndarray]] = []
+        if self.sig is not None:
+            out.append((np.ones((1, 1)), np.zeros(1)))
+        gd = hz.G * D_X[None, None, :]
+        for i in range(N):
+            out.append((np.hstack([np.ones((NX, 1)), -gd[i]]), np.zeros(NX)))
+        k = (D_U / self.s_u)[:, None]
+        u_prev = ur[0] if hz.u_prev is None else np.asarray(hz.u_prev, float)
+        du = np.diff(np.vstack([u_prev, ur]), axis=0) / self.s_u
+        cd = np.hstack([np.ones((NU, 1)), -k, k])
+        for i in range(M + 1):
+            out.append((cd, -du[i]))
+        ad = -hz.A * D_X[None, None, :]
+        bm = -hz.Bm * D_U[None, None, :]
+        bp = -hz.Bp * D_U[None, None, :]
+        c0 = -hz.c.copy()
+        c0[0] -= hz.A[0] @ hz.eta0
+        dcol = D_X[:, None]
+        for i in range(N):
+            cols = [dcol, ad[i], bm[i]] if not self.euler else [dcol, ad[i], bm[i]]
+            if not self.euler:
+                cols.append(bp[i])
+            out.append((np.hstack(cols), c0[i]))
+        # state constraints
+        dx = D_X
+        out.append((np.full((N, 1), dx[0]), xr[:, 0] - lim.dry_mass))
+        if lim.speed_max is not None:
+            coef = np.column_stack([np.zeros(N), np.broadcast_to(dx[4:7], (N, 3))])
+            const = np.column_stack([np.full(N, lim.speed_max), xr[:, 4:7]])
+            out.append((coef.reshape(-1, 1), const.ravel()))
         if lim.approach_max is not None:
             ca = math.cos(lim.approach_max)
-            iz, cz = comp(3)
-            soc(xr[:, 3] / ca, (iz, cz / ca), [(comp(j), xr[:, j]) for j in (1, 2, 3)])
+            coef = np.column_stack([np.full(N, dx[3] / ca), np.broadcast_to(dx[1:4], (N, 3))])
+            const = np.column_stack([xr[:, 3] / ca, xr[:, 1:4]])
+            out.append((coef.reshape(-1, 1), const.ravel()))
         if lim.tilt_max is not None:
-            soc(lim.tilt_max, None, [(comp(j), xr[:, j]) for j in (7, 8)])
+            coef = np.column_stack([np.zeros(N), np.broadcast_to(dx[7:9], (N, 2))])
+            const = np.column_stack([np.full(N, lim.tilt_max), xr[:, 7:9]])
+            out.append((coef.reshape(-1, 1), const.ravel()))
         if lim.omega_max is not None:
-            idx = np.concatenate([eta[:, 10:13], eta[:, 10:13]]).reshape(-1, 1)
-            coef = np.concatenate([np.broadcast_to(-D_X[10:13], (N, 3)),
-                                   np.broadcast_to(D_X[10:13], (N, 3))]).reshape(-1, 1)
+            coef = np.concatenate([np.broadcast_to(-dx[10:13], (N, 3)),
+                                   np.broadcast_to(dx[10:13], (N, 3))]).reshape(-1, 1)
             const = np.concatenate([lim.omega_max - xr[:, 10:13],
                                     lim.omega_max + xr[:, 10:13]]).ravel()
-            pr.add(NONNEG, idx, coef, const)
-
-    def _input_constraints(self, pr: ConicProgram, xi: np.ndarray, ur: np.ndarray) -> None:
-        """(3.14)-(3.16), (3.18) on u_0 … u_M."""
-        lim, n = self.limits, self.M + 1
-        f_idx = xi[:, 0:3]
-        f_coef = np.broadcast_to(D_U[0:3], (n, 3))
-        # ‖F‖ ≤ F_max: [F_max; F]
-        idx = np.concatenate([np.full((n, 1), -1), f_idx], axis=1).reshape(-1, 1)
-        coef = np.concatenate([np.zeros((n, 1)), f_coef], axis=1).reshape(-1, 1)
-        const = np.concatenate([np.full((n, 1), lim.thrust_max), ur[:, 0:3]], axis=1).ravel()
-        pr.add(SOC, idx, coef, const, dim=4)
-        # F_min ≤ n̄ᵀF, n̄ = F̄ / ‖F̄‖ (3.15)
+            out.append((coef, const))
+        # inputs
+        n = M + 1
+        fc = np.broadcast_to(D_U[0:3], (n, 3))
+        coef = np.column_stack([np.zeros(n), fc]).reshape(-1, 1)
+        const = np.column_stack([np.full(n, lim.thrust_max), ur[:, 0:3]]).ravel()
+        out.append((coef, const))
         nrm = np.linalg.norm(ur[:, 0:3], axis=1, keepdims=True)
         nbar = np.where(nrm > 0, ur[:, 0:3] / np.maximum(nrm, 1e-12), [0.0, 0.0, 1.0])
-        pr.add(NONNEG, f_idx, nbar * f_coef, np.sum(nbar * ur[:, 0:3], axis=1) - lim.thrust_min)
-        # gimbal: [tan δ F_z; F_x; F_y]
+        out.append((nbar * fc, np.sum(nbar * ur[:, 0:3], axis=1) - lim.thrust_min))
         if lim.gimbal_max is not None:
-            tg = math.tan(lim.gimbal_max)
-            idx = f_idx[:, [2, 0, 1]].reshape(-1, 1)
-            coef = (f_coef[:, [2, 0, 1]] * np.array([tg, 1.0, 1.0])).reshape(-1, 1)
-            const = (ur[:, [2, 0, 1]] * np.array([tg, 1.0, 1.0])).ravel()
-            pr.add(SOC, idx, coef, const, dim=3)
-        # |τ_j| ≤ τ_max
-        t_idx = xi[:, 3:6]
-        idx = np.concatenate([t_idx, t_idx]).reshape(-1, 1)
-        coef = np.concatenate([np.broadcast_to(-D_U[3:6], (n, 3)),
-                               np.broadcast_to(D_U[3:6], (n, 3))]).reshape(-1, 1)
-        const = np.concatenate([lim.torque_max - ur[:, 3:6], lim.torque_max + ur[:, 3:6]]).ravel()
-        pr.add(NONNEG, idx, coef, const)
-
-    def _rate_constraints(self, pr: ConicProgram, xi: np.ndarray, ur: np.ndarray, hz: Horizon,
-                          u_prev: np.ndarray) -> None:
-        """(3.17) between consecutive controls (Δt = h) and from u_prev to u_0 (Δt = hold_s)."""
-        lim, M = self.limits, self.M
-        if lim.throttle_rate_max is None and lim.gimbal_rate_max is None:
-            return
-        # intervals: (from index or None for u_prev, to index, Δt)
-        free = hz.u_prev is None
-        pairs = [(None, 0, hz.hold_s)] + [(i, i + 1, hz.h) for i in range(M)]
-        n = len(pairs)
-        idx_a = np.full((n, 2), -1)  # Δ F_z terms: to, from
-        idx_x = np.full((n, 2), -1)
-        idx_y = np.full((n, 2), -1)
-        cst = np.zeros((n, 3))  # constant part of ΔF (x, y, z)
-        fz_idx = np.full((n, 2), -1)  # F_z at the two ends
-        fz_cst = np.zeros((n, 2))
-        dts = np.array([p[2] for p in pairs])
-        for r, (a, b, _) in enumerate(pairs):
-            ua = u_prev if a is None else ur[a]
-            cst[r] = ur[b][0:3] - ua[0:3]
-            idx_x[r, 0], idx_y[r, 0], idx_a[r, 0] = xi[b][0], xi[b][1], xi[b][2]
-            fz_idx[r, 1], fz_cst[r, 1] = xi[b][2], ur[b][2]
-            if a is not None:
-                idx_x[r, 1], idx_y[r, 1], idx_a[r, 1] = xi[a][0], xi[a][1], xi[a][2]
-                fz_idx[r, 0], fz_cst[r, 0] = xi[a][2], ur[a][2]
-            else:
-                fz_cst[r, 0] = u_prev[2]
-        sgn = np.array([1.0, -1.0])
-        big = np.zeros(n)
-        if free:
-            big[0] = lim.thrust_max  # no control applied yet: the first interval is not limited
-        if lim.throttle_rate_max is not None:
-            step = lim.throttle_rate_max * dts + big
-            cz = D_U[2] * sgn * (idx_a >= 0)
-            idx = np.concatenate([idx_a, idx_a])
-            coef = np.concatenate([-cz, cz])
-            const = np.concatenate([step - cst[:, 2], step + cst[:, 2]])
-            pr.add(NONNEG, idx, coef, const)
-        if lim.gimbal_rate_max is not None:
-            for end in (0, 1):
-                k = lim.gimbal_rate_max * dts
-                head_i = np.stack([fz_idx[:, end], np.full(n, -1)], axis=1)
-                head_c = np.stack([k * D_U[2] * (fz_idx[:, end] >= 0), np.zeros(n)], axis=1)
-                cx = D_U[0] * sgn * (idx_x >= 0)
-                cy = D_U[1] * sgn * (idx_y >= 0)
-                idx = np.stack([head_i, idx_x, idx_y], axis=1).reshape(-1, 2)
-                coef = np.stack([head_c, cx, cy], axis=1).reshape(-1, 2)
-                const = np.stack([k * fz_cst[:, end] + big, cst[:, 0], cst[:, 1]],
-                                 axis=1).ravel()
-                pr.add(SOC, idx, coef, const, dim=3)
-
-    def _terminal(self, pr: ConicProgram, eta_n: np.ndarray, sig, hz: Horizon) -> None:
+            g3 = np.array([math.tan(lim.gimbal_max), 1.0, 1.0])
+            out.append(((fc[:, [2, 0, 1]] * g3).reshape(-1, 1), (ur[:, [2, 0, 1]] * g3).ravel()))
+        tc = np.broadcast_to(D_U[3:6], (n, 3))
+        out.append((np.concatenate([-tc, tc]).reshape(-1, 1),
+                    np.concatenate([lim.torque_max - ur[:, 3:6],
+                                    lim.torque_max + ur[:, 3:6]]).ravel()))
+        if self._has_rates:
+            u_from = np.vstack([u_prev, ur[:M]])
+            cst = ur[:, 0:3] - u_from[:, 0:3]  # ΔF at ξ = 0
+            dts = np.concatenate([[hz.hold_s], np.full(M, hz.h)])
+            big = np.zeros(n)
+            if hz.u_prev is None:  # no control applied yet: the first interval is not limited
+                big[0] = lim.thrust_max
+            sgn = np.array([1.0, -1.0])
+            has_from = np.ones((n, 2))
+            has_from[0, 1] = 0.0
+            if lim.throttle_rate_max is not None:
+                step = lim.throttle_rate_max * dts + big
+                cz = D_U[2] * sgn * has_from
+                out.append((np.concatenate([-cz, cz]),
+                            np.concatenate([step - cst[:, 2], step + cst[:, 2]])))
+            if lim.gimbal_rate_max is not None:
+                kg = lim.gimbal_rate_max * dts
+                cx, cy = D_U[0] * sgn * has_from, D_U[1] * sgn * has_from
+                for end, fz_const in ((0, u_from[:, 2]), (1, ur[:, 2])):
+                    hc = np.column_stack([kg * D_U[2], np.zeros(n)])
+                    if end == 0:
+                        hc[0, 0] = 0.0  # F_z of u_prev is a number
+                    coef = np.stack([hc, cx, cy], axis=1).reshape(-1, 2)
+                    const = np.column_stack([kg * fz_const + big, cst[:, 0], cst[:, 1]]).ravel()
+                    out.append((coef, const))
         if self.terminal == "ellipsoid":
-            li = hz.terminal_L_inv * D_X[None, :]
-            head_i = np.full((1, NX + 1), -1)
-            head_c = np.zeros((1, NX + 1))
-            if sig is not None:
-                head_i[0, 0], head_c[0, 0] = sig[0], 1.0
-            body_i = np.concatenate([np.full((NX, 1), -1), np.broadcast_to(eta_n, (NX, NX))],
-                                    axis=1)
-            body_c = np.concatenate([np.zeros((NX, 1)), li], axis=1)
-            pr.add(SOC, np.vstack([head_i, body_i]), np.vstack([head_c, body_c]),
-                   np.concatenate([[1.0], np.zeros(NX)]), dim=NX + 1)
+            head = np.zeros((1, NX + 1))
+            if self.sig is not None:
+                head[0, 0] = 1.0
+            body = np.hstack([np.zeros((NX, 1)), hz.terminal_L_inv * D_X[None, :]])
+            out.append((np.vstack([head, body]), np.concatenate([[1.0], np.zeros(NX)])))
         elif self.terminal == "polytope":
             H = np.asarray(hz.terminal_H, float)
             hv = np.asarray(hz.terminal_h, float)
             if H.shape != (self.n_facets, NX):
                 raise ValueError(f"terminal polytope must have {self.n_facets} facets")
-            # scale each facet to a unit normal in the solver's variables, so σ is comparable
+            # each facet with a unit normal in the solver's variables, so σ is comparable
             hd = H * D_X[None, :]
             nrm = np.maximum(np.linalg.norm(hd, axis=1), 1e-300)
-            idx = np.broadcast_to(eta_n, hd.shape)
             coef = -hd / nrm[:, None]
-            if sig is not None:
-                idx = np.concatenate([idx, np.full((len(hv), 1), sig[0])], axis=1)
-                coef = np.concatenate([coef, np.ones((len(hv), 1))], axis=1)
-            pr.add(NONNEG, idx, coef, hv / nrm)
+            if self.sig is not None:
+                coef = np.hstack([coef, np.ones((len(hv), 1))])
+            out.append((coef, hv / nrm))
+        return out
 
     # ------------------------------------------------------------------ solve
+    def _setup(self, nums) -> None:
+        rows, cols, cones = [], [], []
+        r0 = 0
+        for blk, (coef, _) in zip(self.blocks, nums):
+            m, t = blk.idx.shape
+            size = np.max(np.abs(coef) * blk.keep, axis=1)
+            if blk.cone == SOC:
+                size = np.repeat(np.max(size.reshape(-1, blk.dim), axis=1), blk.dim)
+            blk.scale = 1.0 / np.where(size > 0.0, size, 1.0)
+            rows.append(np.broadcast_to(np.arange(r0, r0 + m)[:, None], (m, t))[blk.keep])
+            cols.append(blk.idx[blk.keep])
+            r0 += m
+            if blk.cone == ZERO:
+                cones.append(clarabel.ZeroConeT(m))
+            elif blk.cone == NONNEG:
+                cones.append(clarabel.NonnegativeConeT(m))
+            else:
+                cones.extend(clarabel.SecondOrderConeT(blk.dim) for _ in range(m // blk.dim))
+        self._pattern = _CscPattern(np.concatenate(rows), np.concatenate(cols), r0, self.n)
+        self._cones = cones
+
+    def _data(self, nums) -> tuple[np.ndarray, np.ndarray]:
+        vals = np.concatenate([-(coef * blk.scale[:, None])[blk.keep]
+                               for blk, (coef, _) in zip(self.blocks, nums)])
+        b = np.concatenate([const * blk.scale for blk, (_, const) in zip(self.blocks, nums)])
+        return self._pattern.data(vals), b
+
     def solve(self, hz: Horizon) -> MPCSolution:
-        """Write the numbers of ``hz`` and solve (structure reused after the first solve)."""
+        """Write the numbers of ``hz`` and solve (Clarabel built at the first solve only)."""
         t0 = time.perf_counter()
-        pr, var = self.program(hz)
+        nums = self.numbers(hz)
+        if self._solver is None:
+            self._setup(nums)
+        data, b = self._data(nums)
         t1 = time.perf_counter()
-        sol = self._session.solve(pr)
-        z = sol.z
-        if z.size != pr.n or not np.all(np.isfinite(z)):
-            z = np.zeros(pr.n)
-        u = hz.u_ref + z[var["xi"]] * D_U
-        x = np.vstack([hz.x_ref[0] + hz.eta0, hz.x_ref[1:] + z[var["eta"]] * D_X])
-        slack = float(z[var["sig"]][0]) if var["sig"] is not None else 0.0
-        cost = float(np.sum(z[var["w"]] ** 2) + self.input_weight * np.sum(z[var["d"]] ** 2)
+        if self._solver is None:
+            A = sp.csc_matrix((data, self._pattern.indices, self._pattern.indptr),
+                              shape=self._pattern.shape)
+            self._solver = clarabel.DefaultSolver(self._p, self._q, A, b, self._cones,
+                                                  self.settings)
+        else:
+            self._solver.update(A=data, b=b)
+        sol = self._solver.solve()
+        t2 = time.perf_counter()
+        status = str(sol.status).split(".")[-1]
+        z = np.asarray(sol.x)
+        if z.size != self.n or not np.all(np.isfinite(z)):
+            z = np.zeros(self.n)
+        u = hz.u_ref + z[self.xi] * D_U
+        x = np.vstack([hz.x_ref[0] + hz.eta0, hz.x_ref[1:] + z[self.eta] * D_X])
+        slack = float(z[self.sig][0]) if self.sig is not None else 0.0
+        cost = float(np.sum(z[self.w] ** 2) + self.input_weight * np.sum(z[self.d] ** 2)
                      + self.penalty * max(slack, 0.0))
-        return MPCSolution(sol.status, u, x, cost, slack, sol.iterations, sol.solve_time_s,
-                           (t1 - t0) + sol.assembly_time_s)
+        return MPCSolution(status, u, x, cost, slack, int(sol.iterations), t2 - t1, t1 - t0)
 
 
 __all__ = ["D_U", "D_X", "Horizon", "LTVMPC", "MPCLimits", "MPCSolution"]
