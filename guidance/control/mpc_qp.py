@@ -10,6 +10,13 @@ error coordinates η_i = x_i − x̄_i, ξ_i = u_i − ū_i about the reference,
          the terminal constraint on η_N (an ellipsoid ‖L⁻¹ η_N‖ ≤ 1 (+ σ), or a polytope
          H η_N ≤ h (+ σ)), softened by σ ≥ 0 with the exact penalty ρ σ when asked.
 
+The state constraints may be softened too (``soft_states``): one slack s_x ≥ 0, in the units of
+the variable scales (100 kg, 1 m/s, 10 m, 0.1 rad, 0.05 rad/s), relaxes every state row, with the
+exact penalty ρ_x s_x, so that a measured state at or beyond a limit (a start far outside the
+funnel, a gust) still has a solution; s_x = 0 whenever the hard problem is feasible (for ρ_x
+large enough). Input constraints and the rate limits stay hard: the control now applied always
+satisfies them, so the softened problem is always feasible.
+
 Funnel-MPC (3.87): G_i = L_i⁻¹ (Q_i = L_i L_iᵀ, the funnel), G_N = √w_N L_N⁻¹, terminal ellipsoid
 ε_Q(t_N). Standard MPC (3.88): G_i = W_X^{1/2}, G_N = P^{1/2} (DARE), terminal polytope X_N.
 With the first-order-hold discretisation M = N (controls at the N + 1 grid points, linear in
@@ -113,7 +120,8 @@ class Horizon:
 @dataclass(frozen=True)
 class MPCSolution:
     """Outcome of one solve: Clarabel status, controls u_0 … u_M at the grid, predicted x_0 … x_N,
-    cost, terminal slack σ (0 for a hard terminal constraint), iterations and times."""
+    cost, terminal slack σ (0 for a hard terminal constraint), iterations, times, and the state
+    slack s_x (0 for hard state constraints)."""
 
     status: str
     u: np.ndarray
@@ -123,6 +131,7 @@ class MPCSolution:
     iterations: int
     solve_time_s: float  # Clarabel
     assembly_time_s: float  # writing the numbers
+    state_slack: float = 0.0  # s_x of the softened state constraints
 
     @property
     def ok(self) -> bool:
@@ -165,7 +174,8 @@ class LTVMPC:
 
     def __init__(self, n_steps: int, limits: MPCLimits, *, euler: bool = False,
                  terminal: str | None = "ellipsoid", n_facets: int = 0, soft: bool = True,
-                 penalty: float = 1e3, input_weight: float = 1.0, tol_gap: float = 1e-6,
+                 penalty: float = 1e3, soft_states: bool = True, state_penalty: float = 1e3,
+                 input_weight: float = 1.0, tol_gap: float = 1e-6,
                  tol_feas: float = 1e-6, max_iterations: int = 50,
                  time_limit_s: float | None = None):
         if terminal not in ("ellipsoid", "polytope", None):
@@ -178,6 +188,8 @@ class LTVMPC:
         self.n_facets = int(n_facets)
         self.soft = soft and terminal is not None
         self.penalty = float(penalty)
+        self.soft_states = bool(soft_states)
+        self.state_penalty = float(state_penalty)
         self.input_weight = float(input_weight)
         tq = limits.torque_max if limits.torque_max > 0 else 1.0
         self.s_u = np.array([limits.thrust_max] * 3 + [tq] * 3)
@@ -208,6 +220,7 @@ class LTVMPC:
         self.w = w = var(N, NX)  # G_i η_i
         self.d = d = var(M + 1, NU)  # (u_i − u_{i−1}) / s_u
         self.sig = var(1) if self.soft else None
+        self.sx = var(1) if self.soft_states else None
         self.n = n
         pd = np.zeros(n)
         pd[w.ravel()] = 2.0
@@ -216,6 +229,8 @@ class LTVMPC:
         self._q = np.zeros(n)
         if self.sig is not None:
             self._q[self.sig] = self.penalty
+        if self.sx is not None:
+            self._q[self.sx] = self.state_penalty
 
         # ---- rows (order = order of numbers())
         B = self.blocks = []
@@ -233,16 +248,26 @@ class LTVMPC:
             if not euler:
                 cols.append(np.broadcast_to(xi[i + 1], (NX, NU)))
             B.append(_Block(ZERO, np.hstack(cols)))
-        # state constraints on x_1..x_N
-        B.append(_Block(NONNEG, eta[:, 0:1]))  # mass
+        # state constraints on x_1..x_N (each row relaxed by s_x ≥ 0 when soft_states)
+        if self.sx is not None:
+            B.append(_Block(NONNEG, self.sx[:, None]))
+
+        def state(cone, idx, dim=None):
+            if self.sx is not None:  # slack on the rows that bound (NONNEG) or the SOC heads
+                head = np.ones(idx.shape[0], bool) if cone == NONNEG else \
+                    (np.arange(idx.shape[0]) % dim == 0)
+                idx = np.hstack([idx, np.where(head, self.sx[0], -1)[:, None]])
+            B.append(_Block(cone, idx, dim))
+
+        state(NONNEG, eta[:, 0:1])  # mass
         if lim.speed_max is not None:
-            B.append(_Block(SOC, np.column_stack([neg(N), eta[:, 4:7]]).reshape(-1, 1), 4))
+            state(SOC, np.column_stack([neg(N), eta[:, 4:7]]).reshape(-1, 1), 4)
         if lim.approach_max is not None:
-            B.append(_Block(SOC, np.column_stack([eta[:, 3:4], eta[:, 1:4]]).reshape(-1, 1), 4))
+            state(SOC, np.column_stack([eta[:, 3:4], eta[:, 1:4]]).reshape(-1, 1), 4)
         if lim.tilt_max is not None:
-            B.append(_Block(SOC, np.column_stack([neg(N), eta[:, 7:9]]).reshape(-1, 1), 3))
+            state(SOC, np.column_stack([neg(N), eta[:, 7:9]]).reshape(-1, 1), 3)
         if lim.omega_max is not None:
-            B.append(_Block(NONNEG, np.concatenate([eta[:, 10:13], eta[:, 10:13]]).reshape(-1, 1)))
+            state(NONNEG, np.concatenate([eta[:, 10:13], eta[:, 10:13]]).reshape(-1, 1))
         # input constraints on u_0..u_M
         f_idx = xi[:, 0:3]
         B.append(_Block(SOC, np.column_stack([neg(M + 1), f_idx]).reshape(-1, 1), 4))  # F_max
@@ -308,28 +333,38 @@ class LTVMPC:
             if not self.euler:
                 cols.append(bp[i])
             out.append((np.hstack(cols), c0[i]))
-        # state constraints
+        # state constraints (slack s_x in units of D_X: 100 kg, 1 m/s, 10 m, 0.1 rad, 0.05 rad/s)
         dx = D_X
-        out.append((np.full((N, 1), dx[0]), xr[:, 0] - lim.dry_mass))
+        if self.sx is not None:
+            out.append((np.ones((1, 1)), np.zeros(1)))
+
+        def state(coef, const, unit, dim=None):
+            if self.sx is not None:
+                head = np.ones(coef.shape[0], bool) if dim is None else \
+                    (np.arange(coef.shape[0]) % dim == 0)
+                coef = np.hstack([coef, np.where(head, unit, 0.0)[:, None]])
+            out.append((coef, const))
+
+        state(np.full((N, 1), dx[0]), xr[:, 0] - lim.dry_mass, dx[0])
         if lim.speed_max is not None:
             coef = np.column_stack([np.zeros(N), np.broadcast_to(dx[4:7], (N, 3))])
             const = np.column_stack([np.full(N, lim.speed_max), xr[:, 4:7]])
-            out.append((coef.reshape(-1, 1), const.ravel()))
+            state(coef.reshape(-1, 1), const.ravel(), dx[4], 4)
         if lim.approach_max is not None:
             ca = math.cos(lim.approach_max)
             coef = np.column_stack([np.full(N, dx[3] / ca), np.broadcast_to(dx[1:4], (N, 3))])
             const = np.column_stack([xr[:, 3] / ca, xr[:, 1:4]])
-            out.append((coef.reshape(-1, 1), const.ravel()))
+            state(coef.reshape(-1, 1), const.ravel(), dx[1], 4)
         if lim.tilt_max is not None:
             coef = np.column_stack([np.zeros(N), np.broadcast_to(dx[7:9], (N, 2))])
             const = np.column_stack([np.full(N, lim.tilt_max), xr[:, 7:9]])
-            out.append((coef.reshape(-1, 1), const.ravel()))
+            state(coef.reshape(-1, 1), const.ravel(), dx[7], 3)
         if lim.omega_max is not None:
             coef = np.concatenate([np.broadcast_to(-dx[10:13], (N, 3)),
                                    np.broadcast_to(dx[10:13], (N, 3))]).reshape(-1, 1)
             const = np.concatenate([lim.omega_max - xr[:, 10:13],
                                     lim.omega_max + xr[:, 10:13]]).ravel()
-            out.append((coef, const))
+            state(coef, const, dx[10])
         # inputs
         n = M + 1
         fc = np.broadcast_to(D_U[0:3], (n, 3))
@@ -443,9 +478,11 @@ class LTVMPC:
         u = hz.u_ref + z[self.xi] * D_U
         x = np.vstack([hz.x_ref[0] + hz.eta0, hz.x_ref[1:] + z[self.eta] * D_X])
         slack = float(z[self.sig][0]) if self.sig is not None else 0.0
+        s_x = float(z[self.sx][0]) if self.sx is not None else 0.0
         cost = float(np.sum(z[self.w] ** 2) + self.input_weight * np.sum(z[self.d] ** 2)
-                     + self.penalty * max(slack, 0.0))
-        return MPCSolution(status, u, x, cost, slack, int(sol.iterations), t2 - t1, t1 - t0)
+                     + self.penalty * max(slack, 0.0) + self.state_penalty * max(s_x, 0.0))
+        return MPCSolution(status, u, x, cost, slack, int(sol.iterations), t2 - t1, t1 - t0,
+                           s_x)
 
 
 __all__ = ["D_U", "D_X", "Horizon", "LTVMPC", "MPCLimits", "MPCSolution"]

@@ -28,7 +28,7 @@ A failure before any good solution falls back to the funnel law under ``"previou
 
 ``/pdg/solver`` carries at every update: ``solved`` (an MPC solve happened), and at a solve
 ``mpc_status`` (Clarabel), ``iterations``, ``qp_time_s`` (Clarabel), ``assembly_time_s``,
-``model_time_s``, ``cost``, ``terminal_slack``, ``V``; ``status`` is the Clarabel status at a
+``model_time_s``, ``cost``, ``terminal_slack``, ``state_slack``, ``V``; ``status`` is the Clarabel status at a
 solve, ``"hold"`` between solves, ``"fallback"`` while a fallback flies.
 """
 
@@ -119,6 +119,7 @@ class MPCController:
         return LTVMPC(self.N, self.limits, euler=self.method == "euler",
                       terminal=self.terminal_kind, n_facets=self._n_facets(),
                       soft=s.terminal == "soft", penalty=s.terminal_penalty,
+                      soft_states=s.soft_state_constraints, state_penalty=s.state_penalty,
                       input_weight=s.input_weight, tol_gap=s.tol_gap, tol_feas=s.tol_feas,
                       max_iterations=s.max_iterations, time_limit_s=s.time_limit_s)
 
@@ -199,7 +200,8 @@ class MPCController:
             status = sol.status
             info.update(solved=True, mpc_status=sol.status, iterations=sol.iterations,
                         qp_time_s=sol.solve_time_s, assembly_time_s=sol.assembly_time_s,
-                        model_time_s=model_time, cost=sol.cost, terminal_slack=sol.slack, V=V)
+                        model_time_s=model_time, cost=sol.cost, terminal_slack=sol.slack,
+                        state_slack=sol.state_slack, V=V)
             if sol.ok:
                 self._sol_t = t + h_t * np.arange(sol.u.shape[0])
                 self._sol_u = sol.u

@@ -53,6 +53,13 @@ class MPCSettings:
         is large enough); ``"hard"``: the thesis formulation.
     terminal_penalty : float
         Penalty on the terminal slack σ.
+    soft_state_constraints : bool
+        Relax the state constraints (tilt, speed, ω, approach cone, mass) by one slack s_x ≥ 0
+        with the exact penalty ``state_penalty`` (default true: a start outside the limits or a
+        gust never makes the problem infeasible; s_x = 0 when the hard problem is feasible).
+        Input and rate constraints stay hard.
+    state_penalty : float
+        Penalty on s_x.
     fallback : str
         On a failed solve: ``"previous"`` (the rest of the last good solution, thesis),
         ``"funnel"`` (the funnel feedback law (3.66)) or ``"abort"`` (end the run).
@@ -74,6 +81,8 @@ class MPCSettings:
     discretization: str = "foh"
     terminal: str = "soft"
     terminal_penalty: float = 1.0e3
+    soft_state_constraints: bool = True
+    state_penalty: float = 1.0e3
     fallback: str = "previous"
     tol_gap: float = 1.0e-6
     tol_feas: float = 1.0e-6
@@ -89,6 +98,7 @@ MPC_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "mpc.terminal_weight": (0.0, None, False),
     "mpc.input_weight": (0.0, None, False),
     "mpc.terminal_penalty": (0.0, None, True),
+    "mpc.state_penalty": (0.0, None, True),
     "mpc.tol_gap": (0.0, 1.0, True),
     "mpc.tol_feas": (0.0, 1.0, True),
     "mpc.max_iterations": (1, 10000, False),

@@ -1,0 +1,217 @@
+"""Funnel-MPC (3.87) and standard MPC (3.88): the problem, the controllers, the failure handling.
+
+On the small funnel case (N = 5 nodes, session fixture ``small_case``). The references are
+independent of the code under test: the constraints of the first step are checked by their own
+formulas (§3.3) on the solution, the optimum against the same problem written in cvxpy, the
+horizon model against the nonlinear dynamics integrated by RK4.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cvxpy as cp
+import numpy as np
+import pytest
+
+from guidance.control.mpc_model import horizon_model
+from guidance.control.mpc_qp import NU, NX
+from guidance.dynamics import dynamics
+from guidance.integrate import rk4_foh
+from pdgsim.cli import main as cli_main
+from pdgsim.controllers import make_controller
+from pdgsim.files.planfile import save_plan
+from pdgsim.files.runlog import read_run
+from pdgsim.runner import run_scenario, simulate
+from pdgsim.simulation.plants import make_plant
+
+#: A start off the reference (m, m/s, rad): outside the N = 5 funnel's entry in position.
+OFFSET = np.r_[0.0, 20.0, -15.0, 10.0, 2.0, -1.0, 1.0, 0.03, -0.02, 0.0, 0.0, 0.01, 0.0]
+
+
+def _first_problem(small_case, **options):
+    scenario, plan, _ = small_case
+    ctrl = make_controller("funnel-mpc", plan, scenario, **options)
+    x0 = plan.x[0] + OFFSET
+    hz = ctrl.horizon(0.0, x0)
+    return ctrl, hz, ctrl.problem.solve(hz)
+
+
+def test_first_step_satisfies_its_constraints(small_case):
+    """Every constraint of the first MPC problem holds at its solution (formulas of §3.3)."""
+    scenario, plan, _ = small_case
+    ctrl, hz, sol = _first_problem(small_case, soft_state_constraints=False)
+    assert sol.ok, sol.status
+    c, tol = scenario.constraints, 1e-5
+    x, u = sol.x, sol.u
+    # the LTV error dynamics of the problem
+    eta = x - hz.x_ref
+    xi = u - hz.u_ref
+    for i in range(ctrl.N):
+        pred = hz.A[i] @ eta[i] + hz.Bm[i] @ xi[i] + hz.Bp[i] @ xi[i + 1] + hz.c[i]
+        np.testing.assert_allclose(eta[i + 1], pred, atol=1e-6 * (1 + np.abs(pred)))
+    xs = x[1:]
+    assert np.all(xs[:, 0] >= scenario.vehicle.dry_mass - tol)
+    assert np.all(np.linalg.norm(xs[:, 4:7], axis=1) <= c.speed_max * (1 + tol))
+    r = xs[:, 1:4]
+    assert np.all(-r[:, 2] + np.linalg.norm(r, axis=1)
+                  * math.cos(math.radians(c.approach_angle_max_deg)) <= tol)
+    # tilt (3.12) itself (the problem imposes an inner SOC)
+    assert np.all(np.cos(xs[:, 7]) * np.cos(xs[:, 8]) >= math.cos(math.radians(c.tilt_max_deg)))
+    assert np.all(np.abs(xs[:, 10:13]) <= math.radians(c.omega_max_deg) + tol)
+    f = u[:, 0:3]
+    fn = np.linalg.norm(f, axis=1)
+    assert np.all(fn <= c.thrust_max * (1 + tol))
+    nbar = hz.u_ref[:, 0:3] / np.linalg.norm(hz.u_ref[:, 0:3], axis=1, keepdims=True)
+    assert np.all(np.sum(nbar * f, axis=1) >= c.thrust_min * (1 - tol))  # (3.15)
+    assert np.all(fn * math.cos(math.radians(c.gimbal_max_deg)) <= f[:, 2] * (1 + tol))
+    assert np.all(np.abs(u[:, 3:6]) <= c.torque_max * (1 + tol))
+    df = np.diff(f, axis=0)
+    step = hz.h * (1 + tol)
+    assert np.all(np.abs(df[:, 2]) <= c.throttle_rate_max * step)
+    gr = math.radians(c.gimbal_rate_max_deg)
+    fz_min = np.minimum(f[:-1, 2], f[1:, 2])
+    assert np.all(np.linalg.norm(df[:, :2], axis=1) <= gr * step * fz_min + 1e-3)
+    # terminal cone, softened: ‖L⁻¹η_N‖ ≤ 1 + σ, σ ≥ 0
+    vn = float(np.linalg.norm(hz.terminal_L_inv @ eta[-1]))
+    assert sol.slack >= -tol and vn <= 1 + sol.slack + 1e-5
+
+
+def test_first_step_matches_cvxpy(small_case):
+    """The Clarabel solution is the optimum of the same problem written in cvxpy (eq. 3.87)."""
+    scenario, plan, _ = small_case
+    ctrl, hz, sol = _first_problem(small_case, soft_state_constraints=False)
+    prob = ctrl.problem
+    c = scenario.constraints
+    N, M = ctrl.N, prob.M
+    eta = cp.Variable((N + 1, NX))
+    xi = cp.Variable((M + 1, NU))
+    sig = cp.Variable(nonneg=True)
+    x = hz.x_ref + eta
+    u = hz.u_ref + xi
+    cons = [eta[0] == hz.eta0]
+    for i in range(N):
+        cons.append(eta[i + 1] == hz.A[i] @ eta[i] + hz.Bm[i] @ xi[i] + hz.Bp[i] @ xi[i + 1]
+                    + hz.c[i])
+    cost = sum(cp.sum_squares(hz.G[i] @ eta[i + 1]) for i in range(N))
+    su = prob.s_u
+    du = [(u[0] - hz.u_ref[0]) / su] + [(u[i] - u[i - 1]) / su for i in range(1, M + 1)]
+    cost += prob.input_weight * sum(cp.sum_squares(d) for d in du) + prob.penalty * sig
+    ga, ta = math.radians(c.approach_angle_max_deg), math.radians(c.tilt_max_deg)
+    for i in range(1, N + 1):
+        cons += [x[i, 0] >= scenario.vehicle.dry_mass, cp.norm(x[i, 4:7]) <= c.speed_max,
+                 cp.norm(x[i, 1:4]) * math.cos(ga) <= x[i, 3], cp.norm(x[i, 7:9]) <= ta,
+                 cp.abs(x[i, 10:13]) <= math.radians(c.omega_max_deg)]
+    tg = math.tan(math.radians(c.gimbal_max_deg))
+    gr = math.radians(c.gimbal_rate_max_deg)
+    for i in range(M + 1):
+        nb = hz.u_ref[i, :3] / np.linalg.norm(hz.u_ref[i, :3])
+        cons += [cp.norm(u[i, :3]) <= c.thrust_max, nb @ u[i, :3] >= c.thrust_min,
+                 cp.norm(u[i, :2]) <= tg * u[i, 2], cp.abs(u[i, 3:6]) <= c.torque_max]
+        if i > 0:
+            d = u[i, :3] - u[i - 1, :3]
+            cons += [cp.abs(d[2]) <= c.throttle_rate_max * hz.h,
+                     cp.norm(d[:2]) <= gr * hz.h * u[i, 2],
+                     cp.norm(d[:2]) <= gr * hz.h * u[i - 1, 2]]
+    cons.append(cp.norm(hz.terminal_L_inv @ eta[N]) <= 1 + sig)
+    p = cp.Problem(cp.Minimize(cost), cons)
+    p.solve(solver=cp.CLARABEL)
+    assert p.status == "optimal"
+    assert sol.cost == pytest.approx(p.value, rel=1e-4, abs=1e-6)
+    np.testing.assert_allclose(sol.u, u.value, rtol=1e-3, atol=20.0)
+
+
+def test_horizon_model_predicts_the_nonlinear_flight(small_case):
+    """FOH and Euler error dynamics against RK4 of eq. (3.9) for a small perturbation: FOH to
+    second order in the perturbation, Euler only to O(h) (so FOH is the better model)."""
+    scenario, plan, _ = small_case
+    ctrl = make_controller("funnel-mpc", plan, scenario)
+    h, n = 0.5, 4
+    tg = 1.0 + h * np.arange(n + 1)
+    xr, ur = ctrl.ref.x(tg), ctrl.ref.u(tg)
+    eta0 = 1e-2 * OFFSET
+    xi = np.tile([2e3, -1e3, 5e3, 50.0, -30.0, 10.0], (n + 1, 1))
+    truth = rk4_foh(xr[0] + eta0, tg, ur + xi, ctrl.p, substeps=40)
+    errs = {}
+    for method in ("foh", "euler"):
+        m = horizon_model(xr, ur, h, ctrl.p, method, substeps=4)
+        e = eta0
+        for i in range(n):
+            e = m.A[i] @ e + m.Bm[i] @ xi[i] + m.Bp[i] @ xi[i + 1] + m.c[i]
+        errs[method] = np.abs((xr[-1] + e) - truth[-1])[1:4].max()
+    # the reference itself is reproduced (FOH defect handled), the linearisation error is small
+    assert errs["foh"] < 0.02
+    assert errs["euler"] > 3 * errs["foh"]
+
+
+def test_tilt_soc_is_inside_the_tilt_cone():
+    """‖(φ, θ)‖ ≤ θ_max implies cos φ cos θ ≥ cos θ_max (the inner SOC for (3.12))."""
+    th = np.linspace(0.0, 2 * np.pi, 721)
+    for tmax in np.radians([10.0, 30.0, 45.0, 80.0]):
+        phi, theta = tmax * np.cos(th), tmax * np.sin(th)
+        assert np.all(np.cos(phi) * np.cos(theta) >= math.cos(tmax) - 1e-12)
+
+
+def test_nominal_flight_tracks_the_reference(small_case):
+    """No disturbance, start on the reference: funnel-MPC keeps within 0.5 m of x̄(t)."""
+    scenario, plan, _ = small_case
+    ctrl = make_controller("funnel-mpc", plan, scenario)
+    log = []
+
+    class Rec:
+        name = ctrl.name
+
+        def update(self, t, x):
+            upd = ctrl.update(t, x)
+            log.append((t, np.array(x), upd))
+            return upd
+
+    res = simulate(scenario, plan, Rec(), make_plant("analytic", scenario))
+    assert res.reason == "plan_end"
+    dev = max(float(np.linalg.norm(x[1:4] - ctrl.law.reference.x(t)[1:4])) for t, x, _ in log)
+    assert dev <= 0.5
+    solves = [u for _, _, u in log if u.info["solved"]]
+    assert solves and all(u.info["mpc_status"] == "Solved" for u in solves)
+    assert all(np.isfinite(u.info["qp_time_s"]) and u.info["iterations"] > 0 for u in solves)
+
+
+@pytest.mark.parametrize("fallback", ["funnel", "previous", "abort"])
+def test_infeasible_problem_is_logged_and_falls_back(small_case, tmp_path, fallback):
+    """Hard terminal and state constraints from a start far off the funnel: Clarabel reports the
+    problem infeasible; the run logs ``mpc_infeasible`` with the status and flies the fallback
+    (or ends with reason ``abort``), never a traceback."""
+    scenario, plan, _ = small_case
+    x0 = plan.x[0] + np.r_[0.0, 150.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    opts = {"terminal": "hard", "soft_state_constraints": False, "fallback": fallback}
+    out = tmp_path / "run.mcap"
+    res = run_scenario(scenario, plan, "funnel-mpc", "analytic", out, x0=x0,
+                       controller_options=opts)
+    log = read_run(out)
+    bad = log.events("mpc_infeasible")
+    assert bad, "expected an infeasible MPC problem"
+    assert bad[0]["solver_status"] in ("PrimalInfeasible", "AlmostPrimalInfeasible")
+    assert bad[0]["fallback"] == fallback
+    solver = [m for m in log.topic("/pdg/solver") if m.get("solved")]
+    assert solver and all("iterations" in m and "cost" in m and "V" in m for m in solver)
+    if fallback == "abort":
+        assert res.reason == "abort" and log.events("abort")
+    else:
+        assert res.reason == "plan_end"
+        modes = {m["mode"] for m in log.topic("/pdg/solver")}
+        assert ("funnel" in modes) == (fallback == "funnel" or True)  # no previous at t0
+        assert log.events("fallback")
+
+
+@pytest.mark.parametrize("override", ['mpc.fallback="later"', "mpc.horizon=0",
+                                      'mpc.discretization="rk4"', "mpc.step_s=-1.0",
+                                      "mpc.state_weights=[1.0, 2.0]", "mpc.bogus=1"])
+def test_bad_mpc_input_exits_2(small_case, tmp_path, capsys, override):
+    _, plan, _ = small_case
+    save_plan(plan, tmp_path / "plan.npz")
+    code = cli_main(["run", "scenarios/thesis_funnel.toml", "--controller", "funnel-mpc",
+                     "--plant", "analytic", "--plan", str(tmp_path / "plan.npz"),
+                     "--set", "planner.nodes=5", "--set", override,
+                     "--out", str(tmp_path / "r.mcap")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1 and "mpc." in err
