@@ -17,10 +17,17 @@ from pdgsim.controllers.mpc_base import MPCController
 
 
 class FunnelMPCController(MPCController):
-    """Funnel-MPC (3.87) on a plan with a funnel; horizon N = 4 unless ``[mpc] horizon``."""
+    """Funnel-MPC (3.87) on a plan with a funnel; horizon N = 6 unless ``[mpc] horizon``.
+
+    The thesis flies N = 4 steps of 0.5 s (50 nodes); on the N = 30 plan of
+    ``scenarios/thesis_funnel.toml`` (0.56 s steps) from the thesis's (4.4) entry with the
+    eq. (4.5) disturbances, N = 4 lands 16/20 (18/20 with ``terminal_penalty = 30``: the
+    failures are the starts farthest out, which the 2.3 s horizon corrects too aggressively), N = 6
+    (3.4 s) lands 20/20, as does N = 8 (docs/mpc).
+    """
 
     name = "funnel-mpc"
-    default_horizon = 4
+    default_horizon = 6
     terminal_kind = "ellipsoid"
 
     def _cost_and_terminal(self, t_grid: np.ndarray) -> dict[str, np.ndarray | None]:

@@ -29,8 +29,9 @@ class MPCSettings:
     Attributes
     ----------
     horizon : int or None
-        Steps N of the horizon; default (``false``/unset) 4 for ``funnel-mpc`` (thesis §4.3) and
-        10 for ``standard-mpc``.
+        Steps N of the horizon; default (``false``/unset) 6 for ``funnel-mpc`` (the thesis's 4
+        lands 16-18/20 from the (4.4) entry on our plan, 6 lands 20/20: docs/mpc) and 10 for
+        ``standard-mpc`` (thesis §4.3).
     step_s : float or None
         Step h of the horizon, s; default the plan's node spacing.
     resolve_every_s : float or None
