@@ -239,6 +239,8 @@ class MPCController:
         self._u_last = u.copy()
         self._t_prev = float(t)
         info.update(saturated=saturated, rate_limited=limited, mode=self._mode)
+        if info["solved"] and hasattr(self, "terminal_gain"):
+            info["terminal_gain"] = self.terminal_gain
         return ControlUpdate(u=u, x_ref=x_ref, u_ref=u_ref, status=status,
                              solve_time_s=time.perf_counter() - start, V=V, info=info,
                              events=tuple(events))

@@ -6,7 +6,11 @@ equation (``scipy.linalg.solve_discrete_are``) of the error dynamics (A_N, B_N) 
 terminal node, with weights W_X and W_U (B_N = B⁻ + B⁺ for the first-order hold: a control held
 over the step). The terminal set is X_N, the maximal positively invariant polytope of
 η⁺ = (A_N + B_N K_N) η in the Table 4.2 constraints with the funnel gain K_N
-(:func:`guidance.control.terminal_set.terminal_set`, Gilbert–Tan), x_N − x̄_N ∈ X_N. Both are
+(:func:`guidance.control.terminal_set.terminal_set`, Gilbert–Tan), x_N − x̄_N ∈ X_N. Where
+A_N + B_N K_N is not stable (on the thesis plan the last three nodes: spectral radius 1.3, so no
+full-dimensional invariant set exists, docs/terminal_set.md) X_N is computed for the LQR gain of
+the same DARE instead (``terminal_gain`` on ``/pdg/solver``: ``"funnel"``, ``"lqr"`` or
+``"none"``). Both are
 computed at the plan node nearest to the horizon's terminal time t_N (clamped to t_f), once per
 node and step (cached for the process: a campaign computes them once), so the problem keeps one
 structure per facet count of X_N.
@@ -81,7 +85,8 @@ class StandardMPCController(MPCController):
         return self._problems[n_facets]
 
     def terminal_data(self, t_n: float, h: float) -> tuple[np.ndarray, Any]:
-        """(P, X_N polytope or None) at the plan node nearest to ``t_n``, for step ``h``."""
+        """(P, (X_N polytope or None, gain)) at the plan node nearest to ``t_n``, for step ``h``;
+        gain = ``"funnel"`` (K_N), ``"lqr"`` (the DARE's gain) or ``"none"`` (no X_N)."""
         k = int(np.argmin(np.abs(self.t_nodes - min(t_n, self.t_f))))
         key = (self._plan_key, k, self.method, round(h, 9), tuple(self.w_x),
                float(self.settings.input_weight))
@@ -95,25 +100,36 @@ class StandardMPCController(MPCController):
             P = scipy.linalg.solve_discrete_are(a_n, b_n, np.diag(self.w_x), np.diag(self.w_u))
             P = 0.5 * (P + P.T)
             np.linalg.cholesky(P)
+            k_lqr = -np.linalg.solve(np.diag(self.w_u) + b_n.T @ P @ b_n, b_n.T @ P @ a_n)
         except (np.linalg.LinAlgError, ValueError):
-            P = np.diag(self.w_x)  # no stabilising DARE solution: the stage weight
-        poly = None
+            P, k_lqr = np.diag(self.w_x), None  # no stabilising DARE solution: the stage weight
+        poly, gain = None, "none"
         if self._xn_fn is not None:
-            try:
-                res = self._xn_fn(a_n, b_n, self.K[k], self._plan.x[k], self._plan.u[k],
-                                  self._vehicle, self.constraints)
+            # the funnel gain K_N (thesis); where A_N + B_N K_N is not stable (the last nodes of
+            # the thesis plan: no full-dimensional X_N exists) the LQR gain of P
+            for gain, k_gain in (("funnel", self.K[k]), ("lqr", k_lqr)):
+                if k_gain is None:
+                    continue
+                try:
+                    res = self._xn_fn(a_n, b_n, k_gain, self._plan.x[k], self._plan.u[k],
+                                      self._vehicle, self.constraints)
+                except ValueError:  # UnstableClosedLoop, or the reference violates X
+                    continue
                 if res.converged:
                     poly = res.polytope
-            except ValueError:
-                poly = None
+                    break
+            else:
+                gain = "none"
+        poly = (poly, gain)
         _TERMINAL_CACHE[key] = (P, poly)
         return P, poly
 
     def horizon(self, t: float, x: np.ndarray) -> Horizon:
         h = self.step_at(t)
-        P, poly = self.terminal_data(t + self.N * h, h)
+        P, (poly, gain) = self.terminal_data(t + self.N * h, h)
         self.problem = self._problem_for(poly.A.shape[0] if poly is not None else -1)
         self._terminal = (P, poly)
+        self.terminal_gain = gain
         return super().horizon(t, x)
 
     def _cost_and_terminal(self, t_grid: np.ndarray) -> dict[str, np.ndarray | None]:
