@@ -100,21 +100,24 @@ def test_first_step_matches_cvxpy(small_case):
     du = [(u[0] - hz.u_ref[0]) / su] + [(u[i] - u[i - 1]) / su for i in range(1, M + 1)]
     cost += prob.input_weight * sum(cp.sum_squares(d) for d in du) + prob.penalty * sig
     ga, ta = math.radians(c.approach_angle_max_deg), math.radians(c.tilt_max_deg)
-    for i in range(1, N + 1):
-        cons += [x[i, 0] >= scenario.vehicle.dry_mass, cp.norm(x[i, 4:7]) <= c.speed_max,
-                 cp.norm(x[i, 1:4]) * math.cos(ga) <= x[i, 3], cp.norm(x[i, 7:9]) <= ta,
-                 cp.abs(x[i, 10:13]) <= math.radians(c.omega_max_deg)]
+    fm, tm, v = c.thrust_max, c.torque_max, scenario.vehicle
+    for i in range(1, N + 1):  # written in units of order one, for cvxpy's solver
+        cons += [x[i, 0] / v.dry_mass >= 1.0, cp.norm(x[i, 4:7]) / c.speed_max <= 1.0,
+                 cp.norm(x[i, 1:4]) * math.cos(ga) / 100.0 <= x[i, 3] / 100.0,
+                 cp.norm(x[i, 7:9]) / ta <= 1.0,
+                 cp.abs(x[i, 10:13]) / math.radians(c.omega_max_deg) <= 1.0]
     tg = math.tan(math.radians(c.gimbal_max_deg))
     gr = math.radians(c.gimbal_rate_max_deg)
     for i in range(M + 1):
         nb = hz.u_ref[i, :3] / np.linalg.norm(hz.u_ref[i, :3])
-        cons += [cp.norm(u[i, :3]) <= c.thrust_max, nb @ u[i, :3] >= c.thrust_min,
-                 cp.norm(u[i, :2]) <= tg * u[i, 2], cp.abs(u[i, 3:6]) <= c.torque_max]
+        f = u[i, :3] / fm
+        cons += [cp.norm(f) <= 1.0, nb @ f >= c.thrust_min / fm, cp.norm(f[:2]) <= tg * f[2],
+                 cp.abs(u[i, 3:6]) / tm <= 1.0]
         if i > 0:
-            d = u[i, :3] - u[i - 1, :3]
-            cons += [cp.abs(d[2]) <= c.throttle_rate_max * hz.h,
-                     cp.norm(d[:2]) <= gr * hz.h * u[i, 2],
-                     cp.norm(d[:2]) <= gr * hz.h * u[i - 1, 2]]
+            d = (u[i, :3] - u[i - 1, :3]) / fm
+            cons += [cp.abs(d[2]) <= c.throttle_rate_max * hz.h / fm,
+                     cp.norm(d[:2]) <= gr * hz.h * f[2],
+                     cp.norm(d[:2]) <= gr * hz.h * u[i - 1, 2] / fm]
     cons.append(cp.norm(hz.terminal_L_inv @ eta[N]) <= 1 + sig)
     p = cp.Problem(cp.Minimize(cost), cons)
     p.solve(solver=cp.CLARABEL)

@@ -3,17 +3,18 @@
 Cost Σ_{i=1}^{N-1} η_iᵀ W_X η_i + η_Nᵀ P η_N + Σ Δu_iᵀ W_U Δu_i, with W_X = diag(``[mpc]
 state_weights``), W_U as for funnel-MPC, and P the solution of the discrete-time algebraic Riccati
 equation (``scipy.linalg.solve_discrete_are``) of the error dynamics (A_N, B_N) at the horizon's
-terminal node, with weights W_X and W_U (B_N = B⁻ + B⁺ for the first-order hold: a control held
-over the step). The terminal set is X_N, the maximal positively invariant polytope of
+terminal node (the plan node nearest to t_N), with weights W_X and W_U (B_N = B⁻ + B⁺ for the
+first-order hold: a control held over the step). The terminal set is X_N, the maximal positively
+invariant polytope of
 η⁺ = (A_N + B_N K_N) η in the Table 4.2 constraints with the funnel gain K_N
 (:func:`guidance.control.terminal_set.terminal_set`, Gilbert–Tan), x_N − x̄_N ∈ X_N. Where
 A_N + B_N K_N is not stable (on the thesis plan the last three nodes: spectral radius 1.3, so no
 full-dimensional invariant set exists, docs/terminal_set.md) X_N is computed for the LQR gain of
 the same DARE instead (``terminal_gain`` on ``/pdg/solver``: ``"funnel"``, ``"lqr"`` or
-``"none"``). Both are
-computed at the plan node nearest to the horizon's terminal time t_N (clamped to t_f), once per
-node and step (cached for the process: a campaign computes them once), so the problem keeps one
-structure per facet count of X_N.
+``"none"``). X_N is computed once, at the plan's final node (the thesis's "terminal node"; one
+X_N per node would cost ≈ 1.2 s each, docs/terminal_set.md) and imposed on the horizon's
+terminal error x_N − x̄(t_N); P is computed per plan node. Both are cached for the process (a
+campaign computes them once).
 
 The thesis imposes X_N as a hard constraint, and its standard MPC goes infeasible in the last
 seconds (Table 4.3: 0/20); ``[mpc] terminal = "hard"`` reproduces that (with ``fallback =
@@ -84,29 +85,41 @@ class StandardMPCController(MPCController):
                 max_iterations=s.max_iterations, time_limit_s=s.time_limit_s)
         return self._problems[n_facets]
 
-    def terminal_data(self, t_n: float, h: float) -> tuple[np.ndarray, Any]:
-        """(P, (X_N polytope or None, gain)) at the plan node nearest to ``t_n``, for step ``h``;
-        gain = ``"funnel"`` (K_N), ``"lqr"`` (the DARE's gain) or ``"none"`` (no X_N)."""
-        k = int(np.argmin(np.abs(self.t_nodes - min(t_n, self.t_f))))
-        key = (self._plan_key, k, self.method, round(h, 9), tuple(self.w_x),
-               float(self.settings.input_weight))
-        if key in _TERMINAL_CACHE:
-            return _TERMINAL_CACHE[key]
+    def _node_model(self, k: int, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """(A, B⁻ + B⁺) of the step h from plan node k."""
         tg = self.t_nodes[k] + h * np.arange(2)
         m = horizon_model(self.ref.x(tg), self.ref.u(tg), h, self.p, self.method,
                           substeps=max(2, math.ceil(h / 0.25)))
-        a_n, b_n = m.A[0], m.Bm[0] + m.Bp[0]
+        return m.A[0], m.Bm[0] + m.Bp[0]
+
+    def _dare(self, a_n: np.ndarray, b_n: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """P of the DARE with W_X, W_U and its LQR gain (P = W_X, None without a solution)."""
         try:
             P = scipy.linalg.solve_discrete_are(a_n, b_n, np.diag(self.w_x), np.diag(self.w_u))
             P = 0.5 * (P + P.T)
             np.linalg.cholesky(P)
-            k_lqr = -np.linalg.solve(np.diag(self.w_u) + b_n.T @ P @ b_n, b_n.T @ P @ a_n)
         except (np.linalg.LinAlgError, ValueError):
-            P, k_lqr = np.diag(self.w_x), None  # no stabilising DARE solution: the stage weight
-        poly, gain = None, "none"
+            return np.diag(self.w_x), None
+        k_lqr = -np.linalg.solve(np.diag(self.w_u) + b_n.T @ P @ b_n, b_n.T @ P @ a_n)
+        return P, k_lqr
+
+    def _key(self, k: int, h: float) -> tuple:
+        return (self._plan_key, k, self.method, round(h, 9), tuple(self.w_x),
+                float(self.settings.input_weight))
+
+    def terminal_set_data(self) -> tuple[Any, str]:
+        """(X_N polytope or None, gain) at the plan's final node for the step h; gain =
+        ``"funnel"`` (K_N), ``"lqr"`` (the DARE's gain) or ``"none"`` (no X_N)."""
+        k = len(self.t_nodes) - 1
+        key = ("X_N",) + self._key(k, self.h)
+        if key in _TERMINAL_CACHE:
+            return _TERMINAL_CACHE[key]
+        out: tuple[Any, str] = (None, "none")
         if self._xn_fn is not None:
+            a_n, b_n = self._node_model(k, self.h)
+            _, k_lqr = self._dare(a_n, b_n)
             # the funnel gain K_N (thesis); where A_N + B_N K_N is not stable (the last nodes of
-            # the thesis plan: no full-dimensional X_N exists) the LQR gain of P
+            # the thesis plan: no full-dimensional X_N exists) the LQR gain of the DARE
             for gain, k_gain in (("funnel", self.K[k]), ("lqr", k_lqr)):
                 if k_gain is None:
                     continue
@@ -116,13 +129,19 @@ class StandardMPCController(MPCController):
                 except ValueError:  # UnstableClosedLoop, or the reference violates X
                     continue
                 if res.converged:
-                    poly = res.polytope
+                    out = (res.polytope, gain)
                     break
-            else:
-                gain = "none"
-        poly = (poly, gain)
-        _TERMINAL_CACHE[key] = (P, poly)
-        return P, poly
+        _TERMINAL_CACHE[key] = out
+        return out
+
+    def terminal_data(self, t_n: float, h: float) -> tuple[np.ndarray, Any]:
+        """(P, (X_N or None, gain)): P of the DARE at the plan node nearest to ``t_n`` for step
+        ``h``, X_N of :meth:`terminal_set_data`."""
+        k = int(np.argmin(np.abs(self.t_nodes - min(t_n, self.t_f))))
+        key = ("P",) + self._key(k, h)
+        if key not in _TERMINAL_CACHE:
+            _TERMINAL_CACHE[key] = self._dare(*self._node_model(k, h))[0]
+        return _TERMINAL_CACHE[key], self.terminal_set_data()
 
     def horizon(self, t: float, x: np.ndarray) -> Horizon:
         h = self.step_at(t)
