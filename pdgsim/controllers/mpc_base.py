@@ -14,8 +14,9 @@ controller and the MuJoCo plant use.
 The horizon is N steps of h from the current time. Near the end the step shrinks so that the
 horizon ends at the plan's final time t_f (h_t = (t_f − t)/N, not below the control sample, and
 the solves come every h_t): the terminal constraint is then the funnel at t_f, where the landing
-is judged. What still reaches past t_f (the last few samples, and the settling time on MuJoCo)
-runs along the reference continued as a steady descent
+is judged. What still reaches past t_f (the last few samples, and the settling time on MuJoCo: a vehicle
+still airborne at t_f descends on at the terminal velocity and touches down) runs along the
+reference continued as a steady descent
 (:func:`guidance.control.mpc_model.extend_reference`) with Q(t) held at Q(t_f), so the problem
 keeps its structure to the end.
 
@@ -98,8 +99,9 @@ class MPCController:
         self.K = np.asarray(plan.K, float)
         self.law = funnel_law(plan.t, plan.x, plan.u, plan.Q, plan.Y, self.p)
         te, xe, ue = extend_reference(self.t_nodes, np.asarray(plan.x, float),
-                                      np.asarray(plan.u, float), (self.N + 1) * self.h, self.h,
-                                      self.p)
+                                      np.asarray(plan.u, float),
+                                      (self.N + 1) * self.h + scenario.sim.settle_timeout_s,
+                                      self.h, self.p)
         self.ref = dense_reference(te, xe, ue, self.p, substeps=20)
         self.constraints = scenario.constraints
         self.limits = MPCLimits.from_constraints(scenario.constraints, scenario.vehicle.dry_mass)
