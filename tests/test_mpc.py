@@ -16,7 +16,6 @@ import pytest
 
 from guidance.control.mpc_model import horizon_model
 from guidance.control.mpc_qp import D_U, D_X, NU, NX
-from guidance.dynamics import dynamics
 from guidance.integrate import rk4_foh
 from pdgsim.cli import main as cli_main
 from pdgsim.controllers import make_controller
@@ -39,7 +38,7 @@ def _first_problem(small_case, **options):
 
 def test_first_step_satisfies_its_constraints(small_case):
     """Every constraint of the first MPC problem holds at its solution (formulas of §3.3)."""
-    scenario, plan, _ = small_case
+    scenario, _, _ = small_case
     ctrl, hz, sol = _first_problem(small_case, soft_state_constraints=False)
     assert sol.ok, sol.status
     c, tol = scenario.constraints, 1e-5
@@ -79,7 +78,7 @@ def test_first_step_satisfies_its_constraints(small_case):
 
 def test_first_step_matches_cvxpy(small_case):
     """The solution is feasible and optimal for the same problem written in cvxpy (eq. 3.87)."""
-    scenario, plan, _ = small_case
+    scenario, _, _ = small_case
     ctrl, hz, sol = _first_problem(small_case, soft_state_constraints=False)
     prob = ctrl.problem
     c = scenario.constraints

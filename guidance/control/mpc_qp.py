@@ -43,9 +43,8 @@ import math
 import time
 from dataclasses import dataclass
 
-import numpy as np
-
 import clarabel
+import numpy as np
 import scipy.sparse as sp
 
 from guidance.conic import NONNEG, SOC, ZERO, _CscPattern, default_settings
@@ -141,7 +140,7 @@ class MPCSolution:
 class _Block:
     """Rows of one cone: term indices (m, t) fixed at construction; numbers written per solve."""
 
-    __slots__ = ("cone", "idx", "dim", "keep", "scale")
+    __slots__ = ("cone", "dim", "idx", "keep", "scale")
 
     def __init__(self, cone: str, idx: np.ndarray, dim: int | None = None):
         self.cone = cone
@@ -234,7 +233,7 @@ class LTVMPC:
 
         # ---- rows (order = order of numbers())
         B = self.blocks = []
-        neg = lambda k: np.full((k, 1), -1)  # noqa: E731
+        neg = lambda k: np.full((k, 1), -1)
         if self.sig is not None:
             B.append(_Block(NONNEG, self.sig[:, None]))
         for i in range(N):  # w_i − G_i D_X η̃_i = 0
@@ -329,7 +328,7 @@ class LTVMPC:
         c0[0] -= hz.A[0] @ hz.eta0
         dcol = D_X[:, None]
         for i in range(N):
-            cols = [dcol, ad[i], bm[i]] if not self.euler else [dcol, ad[i], bm[i]]
+            cols = [dcol, ad[i], bm[i]]
             if not self.euler:
                 cols.append(bp[i])
             out.append((np.hstack(cols), c0[i]))
@@ -485,4 +484,4 @@ class LTVMPC:
                            s_x)
 
 
-__all__ = ["D_U", "D_X", "Horizon", "LTVMPC", "MPCLimits", "MPCSolution"]
+__all__ = ["D_U", "D_X", "LTVMPC", "Horizon", "MPCLimits", "MPCSolution"]
