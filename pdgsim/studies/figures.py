@@ -175,7 +175,8 @@ def write_figures(log: RunLog, out_dir: str | Path) -> list[Path]:
         position, velocity, euler, omega (thesis Figs. 4.1-4.4), side_xz, side_yz (4.5, 4.6),
         mass, thrust, torque; funnel_states and funnel_errors (thesis Figs. 4.8-4.19, 4.83-4.94)
         when the log has the plan's ``funnel`` record; funnel_V when it has ``/pdg/funnel`` or
-        the ``funnel`` record (V then from :func:`lyapunov_series`).
+        the ``funnel`` record (V then from :func:`lyapunov_series`); solve_time when it has MPC
+        solves (:mod:`pdgsim.studies.mpc_figures`).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -248,4 +249,9 @@ def write_figures(log: RunLog, out_dir: str | Path) -> list[Path]:
             f"{_run_what(log)}",
             line_label=v_label, line_width=1.4, line_alpha=1.0,
             node_times=None if funnel is None else funnel["t"]))
+    from pdgsim.studies.mpc_figures import solve_time_figure  # MPC runs: solve time per step
+
+    solve_fig = solve_time_figure(log, out)
+    if solve_fig is not None:
+        files.append(solve_fig)
     return files
