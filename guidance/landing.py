@@ -109,6 +109,8 @@ class LandingProblem:
     planned : Constraints or None
         The limits the subproblem imposes (:func:`planning_constraints`: the true limits less
         the planner margins); ``None`` means ``constraints``.
+    guess : Trajectory or None
+        Warm start: when set, :meth:`initial_guess` returns it (s included).
     """
 
     params: ModelParams
@@ -121,6 +123,7 @@ class LandingProblem:
     tf_guess: float
     cost_weight: float = 1.0
     planned: Constraints | None = None
+    guess: Trajectory | None = None
 
     @property
     def planned_constraints(self) -> Constraints:
@@ -147,8 +150,10 @@ class LandingProblem:
         States are interpolated linearly between x0 and xf, nodes equally spaced; the final mass
         is the initial mass less the propellant of a hover for ``tf_guess``; thrust is vertical
         in the body frame with the magnitude a constant acceleration from v0 to vf needs, clipped
-        to [F_min, F_max]; τ = 0.
+        to [F_min, F_max]; τ = 0. A warm start :attr:`guess` is returned as it is.
         """
+        if self.guess is not None:
+            return self.guess
         n, c, p = self.nodes, self.constraints, self.params
         lam = np.linspace(0.0, 1.0, n)[:, None]
         xf = self.xf.copy()

@@ -211,7 +211,10 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
         raise ValueError(f"{log.path}: no /pdg/state messages")
     t_u, u = log.series("/pdg/control", "u")
     meta = log.run
-    t_f = float(meta.get("plan_t_final", "nan"))
+    ends = log.events("end")
+    # the end event's plan_t_final: the final time flown (a re-planning controller moves it)
+    t_f = float(ends[-1].get("plan_t_final", meta.get("plan_t_final", "nan")) if ends
+                else meta.get("plan_t_final", "nan"))
     touchdown = _touchdown(log, scenario, x[-1])
     t_crit, at = t[-1], "last_logged"
     if math.isfinite(t_f) and t[-1] >= t_f - 1e-6:
@@ -223,7 +226,6 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
     x_c = x[i]
     check = landing_check(x_c, np.asarray(scenario.target.position),
                           np.asarray(scenario.target.velocity))
-    ends = log.events("end")
     # hold ends: the next control's time, the last one open (no control at all: a run that
     # diverged at its first sample)
     flight = flight_controls(np.append(t_u[1:], np.inf)[: len(t_u)], t[i],

@@ -128,7 +128,8 @@ def simulate(
     scenario : Scenario
         ``sim`` settings (sample rate, settle time, limits) and the target.
     plan : Plan
-        Reference; its final time ends the run.
+        Reference; its final time ends the run, unless the controller announces another one
+        (an attribute ``final_time``: a re-planning controller with free final time).
     controller, plant
         Built with :func:`pdgsim.controllers.make_controller` / :func:`pdgsim.simulation.plants.make_plant`.
     logger : RunLogger, optional
@@ -197,6 +198,12 @@ def simulate(
                 break
 
             upd = controller.update(t, x)
+            announced = getattr(controller, "final_time", None)
+            if announced is not None and float(announced) != t_final and announced > t:
+                # a re-planning controller moved the landing time (free final time)
+                t_final = float(announced)
+                t_stop = t_final + (sim.settle_timeout_s if has_ground else 0.0)
+                eps = 1e-9 * max(1.0, abs(t_stop))
             t_next = t0 + (k_grid + 1) * period
             on_grid = True
             for bound in (t_final, t_stop):  # the plan's end is always a sample, so is the stop
@@ -221,8 +228,9 @@ def simulate(
                     if q_rr is not None:  # the funnel's position projection now (Q linear)
                         logger.funnel_slice(t, np.asarray(upd.x_ref, float)[1:4],
                                             foh(plan.t, q_rr, t))
-            for name in upd.events:
-                log_event(t, name, {"source": controller.name})
+            for ev in upd.events:  # a name, or (name, data)
+                name, data = (ev, {}) if isinstance(ev, str) else ev
+                log_event(t, name, {"source": controller.name, **data})
             for ev in plant.pop_events():
                 log_event(ev.t, ev.event, {"source": plant.name, **ev.data})
                 if ev.event == "divergence":

@@ -114,11 +114,12 @@ def deviation_bounds(settings: FunnelSettings, terminal: bool = False) -> np.nda
 
 
 def feasible_ellipsoids(x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
-                        constraints: Constraints, settings: FunnelSettings
-                        ) -> tuple[np.ndarray, np.ndarray]:
+                        constraints: Constraints, settings: FunnelSettings,
+                        terminal: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Q_max (N, 13, 13) and R_max (N, 6, 6) of eqs. (3.59), (3.62) for the sets (4.2).
 
-    The last node uses the terminal set X_f (tighter deviation bounds). Besides the boxes of
+    The last node uses the terminal set X_f (tighter deviation bounds) unless ``terminal`` is
+    False (a stretch of a reference that does not end at the goal, eq. (3.89)). Besides the boxes of
     (4.2), the thrust half-widths are capped so that R_max also respects the norm constraints of
     Table 4.2 that a box does not express: F_min ≤ ||F|| ≤ F_max and the gimbal cone (a ball
     around F̄ inside each set). The speed limit ||v|| ≤ v_max, which the component box
@@ -137,7 +138,8 @@ def feasible_ellipsoids(x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
     u_ref = np.asarray(u_ref, float)
     lo, hi = state_box(vehicle, constraints, settings)
     dev = np.broadcast_to(deviation_bounds(settings), x_ref.shape).copy()
-    dev[-1] = deviation_bounds(settings, terminal=True)
+    if terminal:
+        dev[-1] = deviation_bounds(settings, terminal=True)
     c = constraints
     q_max = box_ellipsoid(np.maximum(lo, x_ref - dev), np.minimum(hi, x_ref + dev), x_ref)
     ulo, uhi = input_box(constraints)

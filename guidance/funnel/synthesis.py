@@ -183,10 +183,11 @@ class FunnelProblem:
 
 def funnel_problem(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
                    environment: Environment, constraints: Constraints,
-                   settings: FunnelSettings) -> FunnelProblem:
-    """Feasible sets, scaling, Jacobians, speed bound and multipliers of a reference."""
+                   settings: FunnelSettings, terminal: bool = True) -> FunnelProblem:
+    """Feasible sets, scaling, Jacobians, speed bound and multipliers of a reference
+    (``terminal``: its last node is the goal, :func:`feasible_ellipsoids`)."""
     p = model_params(vehicle, environment)
-    q_max, r_max = feasible_ellipsoids(x_ref, u_ref, vehicle, constraints, settings)
+    q_max, r_max = feasible_ellipsoids(x_ref, u_ref, vehicle, constraints, settings, terminal)
     mask = np.diag(r_max[0]) > 0
     scaling = scaling_from_bounds(q_max, r_max)
     scaling = Scaling(sx=scaling.sx, su=np.where(scaling.su > 0, scaling.su, 1.0))

@@ -24,6 +24,7 @@ CONTROLLER_NAMES = ("open-loop", "funnel", "funnel-mpc", "standard-mpc", "recomp
 CONTROLLERS: dict[str, str] = {
     "open-loop": "pdgsim.controllers.open_loop:OpenLoopController",
     "funnel": "pdgsim.controllers.funnel:FunnelController",
+    "recompute": "pdgsim.controllers.recompute:RecomputeController",
 }
 
 

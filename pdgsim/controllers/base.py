@@ -24,7 +24,8 @@ class ControlUpdate:
     status : solver or controller status ("ok", "saturated", "fallback", solver status ...)
     solve_time_s : wall time spent in this update
     V : funnel Lyapunov value ηᵀQ⁻¹η when a funnel is in use, else None
-    info : extra fields for ``/pdg/solver``; ``events`` : names of events to log
+    info : extra fields for ``/pdg/solver``; ``events`` : events to log, each a name or a
+        (name, data dict) pair
     """
 
     u: np.ndarray
@@ -34,7 +35,7 @@ class ControlUpdate:
     solve_time_s: float = 0.0
     V: float | None = None
     info: dict[str, Any] = field(default_factory=dict)
-    events: tuple[str, ...] = ()
+    events: tuple[str | tuple[str, dict[str, Any]], ...] = ()
 
 
 @runtime_checkable

@@ -28,6 +28,11 @@ from guidance.funnel.settings import RANGES as FUNNEL_RANGES
 from guidance.funnel.settings import FunnelSettings
 from guidance.landing import MARGIN_MAX
 from guidance.params import Constraints, Environment, PlannerSettings, Vehicle
+from pdgsim.controllers.recompute_settings import (
+    RECOMPUTE_CHOICES,
+    RECOMPUTE_RANGES,
+    RecomputeSettings,
+)
 from pdgsim.controllers.settings import ControlSettings
 from pdgsim.errors import BadInput
 from pdgsim.simulation.plant_settings import PLANT_RANGES, PlantSettings
@@ -113,6 +118,7 @@ SECTIONS: dict[str, type] = {
     "plant": PlantSettings,
     "funnel": FunnelSettings,
     "control": ControlSettings,
+    "recompute": RecomputeSettings,
 }
 
 #: key → (lower, upper, strict-lower): range checks applied after type checks.
@@ -154,6 +160,7 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     **WIND_RANGES,
     **PLANT_RANGES,
     **FUNNEL_RANGES,
+    **RECOMPUTE_RANGES,
 }
 _POSITIVE_VECTORS = ("vehicle.inertia",)
 
@@ -394,6 +401,11 @@ def _check_contradictions(s: Scenario) -> None:
     tgt = np.asarray(s.target.position)
     if tgt[2] < 0.0:
         fail("target.position", f"below ground (z = {tgt[2]} m < 0)")
+    rc = s.extra.get("recompute")
+    for key, accepted in RECOMPUTE_CHOICES.items():
+        if rc is not None and getattr(rc, key.split(".")[1]) not in accepted:
+            fail(key, f"must be one of {', '.join(accepted)} (got "
+                 f"{getattr(rc, key.split('.')[1])!r})")
 
 
 # ----------------------------------------------------------------------------- output

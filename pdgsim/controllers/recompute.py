@@ -1,0 +1,315 @@
+"""The ``recompute`` controller: real-time trajectory and funnel recomputation, thesis Algorithm 2.
+
+Starting from the plan's reference and offline funnel, at every N1 − 1 nodes (global node
+i = 0, N1 − 1, 2(N1 − 1), ... while at least ``last_margin`` node intervals remain):
+
+1. re-plan SCvx from the measured state to the goal over the remaining N − i nodes, free final
+   time, warm started from the tail of the reference flown, with the cones that keep its first
+   N1 nodes inside the funnel flown (:mod:`guidance.replan`: recursive feasibility, §3.7);
+2. Q_max, R_max (3.59)/(3.62), A_i, B_i and the short-horizon robust funnel (3.89)/(3.90) on
+   its first N1 nodes (:mod:`guidance.funnel.short_horizon`);
+3. fly the funnel law u = ū + K_i (x − x̄), K_i = Y_i Q_i⁻¹, until the next recomputation.
+   Beyond the N1 nodes of its funnel (when a latency delays the next law, and after the last
+   recomputation) the law uses, along the re-planned reference, the offline funnel's Q, Y at
+   the same global nodes (``recompute.tail = "offline"``, default: the gains designed for the
+   approach to the terminal set) or the last solved node held (``"hold"``).
+
+Failure (SCvx not converged, (3.89) infeasible or failed, a stretch outside the feasible sets):
+the current reference and funnel are kept, ``recompute_failed`` is logged with the reason, and
+the next recomputation node tries again.
+
+Latency (``recompute.latency``): ``"zero"`` applies a result at the sample it was computed at
+(the thesis); ``"measured"`` (default) applies it once the wall time the recomputation took has
+passed in simulated time, the old law flying meanwhile; ``"fixed"`` after ``latency_s``. A
+recomputation node reached while the previous result is still pending is skipped
+(``recompute_skipped``). The wall clock is injectable (``clock=``) so tests can use a fake one.
+
+The new reference's final time is announced as :attr:`RecomputeController.final_time` (the
+runner ends the flight there). Logged per recomputation on ``/pdg/solver``: SCvx iterations and
+time, SDP time, γ time, entry half-widths, latency applied, certificate.
+
+Actuator limits as the ``funnel`` controller: saturation always, the (3.17) rate limits with
+``[control] rate_limits = true``, one actuator state across law switches.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from guidance.control.funnel_feedback import FunnelLaw, funnel_law, saturate
+from guidance.funnel.feasible import InfeasibleReference
+from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed
+from guidance.funnel.settings import FunnelSettings
+from guidance.funnel.short_horizon import ShortHorizonSettings, short_horizon_funnel
+from guidance.landing import landing_problem
+from guidance.params import model_params
+from guidance.replan import funnel_cones, replan, tail_guess
+from guidance.scvx import SCvxSettings
+from pdgsim.controllers.base import ControlUpdate
+from pdgsim.controllers.open_loop import foh_hold_mean
+from pdgsim.controllers.recompute_settings import RecomputeSettings
+from pdgsim.errors import BadInput
+from pdgsim.files.planfile import Plan
+from pdgsim.files.scenario import Scenario
+from pdgsim.planning import scvx_settings
+from pdgsim.simulation.plants.actuators import ActuatorLimits, Actuators
+
+_RATE_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class _Law:
+    """A reference to the goal with its funnel (Q, Y at every node; held past the solved ones).
+
+    ``first`` is the global node index of local node 0; ``solved`` the number of nodes whose
+    funnel was solved (the rest repeat the last solved one).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    Q: np.ndarray
+    Y: np.ndarray
+    first: int
+    solved: int
+    law: FunnelLaw
+
+    def node_time(self, node: int) -> float:
+        k = min(max(node - self.first, 0), len(self.t) - 1)
+        return float(self.t[k])
+
+
+def _make_law(t, x, u, Q, Y, first: int, p, tail_Q=None, tail_Y=None) -> _Law:
+    """The law on reference (t, x, u) with the funnel Q, Y on its first nodes; past them the
+    funnel ``tail_Q``, ``tail_Y`` (the offline funnel at the same global nodes), or the last
+    solved node held."""
+    n, m = len(t), len(Q)
+    if m < n and tail_Q is not None:
+        Qf = np.concatenate([Q, tail_Q[first + m: first + n]])
+        Yf = np.concatenate([Y, tail_Y[first + m: first + n]])
+    else:
+        Qf = np.concatenate([Q, np.repeat(Q[-1:], n - m, axis=0)]) if m < n else np.asarray(Q)
+        Yf = np.concatenate([Y, np.repeat(Y[-1:], n - m, axis=0)]) if m < n else np.asarray(Y)
+    return _Law(t=np.asarray(t, float), x=np.asarray(x, float), u=np.asarray(u, float), Q=Qf,
+                Y=Yf, first=first, solved=m, law=funnel_law(t, x, u, Qf, Yf, p))
+
+
+@dataclass
+class _Pending:
+    apply_at: float
+    law: _Law
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class RecomputeController:
+    """Thesis Algorithm 2 on ``plan`` (which must carry its offline funnel Q, Y).
+
+    Parameters
+    ----------
+    plan : Plan with a funnel (flown until the first result applies; its funnel holds the cones
+        and the γ-sampling regions)
+    scenario : Scenario; ``[recompute]`` (:class:`RecomputeSettings`), ``[funnel]``, ``[planner]``
+    rate_limits : apply the (3.17) rate limits (default: ``[control] rate_limits``)
+    clock : wall clock, seconds (default ``time.perf_counter``); tests inject a fake one
+    settings : RecomputeSettings replacing the scenario's table
+    scvx : SCvxSettings replacing the scenario's planner settings (e.g. a forced failure)
+    """
+
+    name = "recompute"
+
+    def __init__(self, plan: Plan, scenario: Scenario, rate_limits: bool | None = None,
+                 clock: Callable[[], float] | None = None,
+                 settings: RecomputeSettings | None = None, scvx: SCvxSettings | None = None,
+                 **options: object):
+        if not plan.has_funnel:
+            raise BadInput("--plan: the recompute controller needs a plan with a funnel "
+                           "(pdgsim plan SCENARIO --funnel --out plan.npz)")
+        if options:
+            raise BadInput(f"recompute controller: unknown options {sorted(options)}")
+        self._sc = scenario
+        self._cfg = settings or scenario.extra.get("recompute") or RecomputeSettings()
+        self._funnel: FunnelSettings = scenario.extra.get("funnel") or FunnelSettings()
+        self._scvx = scvx or scvx_settings(scenario)
+        self._clock = clock or time.perf_counter
+        self._p = model_params(scenario.vehicle, scenario.environment)
+        self._plan_Q, self._plan_Y = np.asarray(plan.Q, float), np.asarray(plan.Y, float)
+        self._N = len(plan.t)
+        self._law = _make_law(plan.t, plan.x, plan.u, plan.Q, plan.Y, 0, self._p)
+        self._next_node = 0
+        self._pending: _Pending | None = None
+        self._constraints = scenario.constraints
+        self._period = 1.0 / scenario.sim.sample_rate_hz
+        d = scenario.disturbance
+        bounds = np.array([d.bound_translational] * 7 + [d.bound_rotational] * 6)
+        self._dist = (self._cfg.disturbance_scale * bounds
+                      if d.enabled and self._cfg.disturbance_scale > 0 else None)
+        self._short = ShortHorizonSettings(
+            w_q=self._cfg.w_q, lambda_w=self._cfg.lambda_w,
+            gamma_samples=self._cfg.gamma_samples, multipliers=self._cfg.multipliers)
+        self._actuators: Actuators | None = None
+        if rate_limits is None:
+            rate_limits = getattr(scenario.extra.get("control"), "rate_limits", False)
+        if rate_limits:
+            form = getattr(scenario.extra.get("plant"), "rate_limits", "thesis")
+            self._actuators = Actuators(
+                ActuatorLimits.from_constraints(scenario.constraints, rate_form=form))
+        self._t_prev: float | None = None
+        self._active = (False, False)
+        self._count = 0
+        #: final time of the reference flown (the runner ends the flight there)
+        self.final_time = float(plan.t[-1])
+        #: one record per recomputation (also logged on /pdg/solver)
+        self.records: list[dict[str, Any]] = []
+
+    # ------------------------------------------------------------------ recomputation
+    def _due(self) -> bool:
+        return self._N - 1 - self._next_node >= self._cfg.last_margin
+
+    def _recompute(self, t: float, x: np.ndarray) -> tuple[_Law | None, dict[str, Any]]:
+        """Algorithm 2, lines 4-7, at global node ``self._next_node`` from state ``x``."""
+        cfg, sc, law = self._cfg, self._sc, self._law
+        i = self._next_node
+        n = self._N - i
+        info: dict[str, Any] = {"recompute": True, "recompute_index": self._count,
+                                "recompute_node": i, "nodes": n}
+        local = min(i - law.first, len(law.t) - 1)
+        guess = tail_guess(law.t, law.x, law.u, local, t, x)
+        if len(guess.x) != n:  # the flown law is shorter (cannot happen with node bookkeeping)
+            raise RuntimeError(f"tail of {len(guess.x)} nodes for {n} remaining")
+        cones = None
+        if cfg.cones:
+            m = min(cfg.n1, n, len(law.t) - local)
+            centers = law.x[local: local + m].copy()
+            Qs = law.Q[local: local + m].copy()
+            centers[0] = law.law.reference.x(t)
+            Qs[0] = law.law.shape(t)[0]
+            cones = funnel_cones(x, centers, Qs)
+            info["cone_radius"] = float(cones.radius[0]) if len(cones.radius) else 1.0
+        pr = sc.planner
+        problem = landing_problem(sc.vehicle, sc.environment, sc.constraints, x,
+                                  sc.terminal_state(), n, speed_margin=pr.speed_margin,
+                                  throttle_rate_margin=pr.throttle_rate_margin,
+                                  gimbal_rate_margin=pr.gimbal_rate_margin)
+        res = replan(problem, guess, cones, self._scvx)
+        info.update(scvx_status=res.status, scvx_iterations=res.iterations,
+                    scvx_time_s=res.solve_time_s)
+        if not res.converged:
+            info["reason"] = f"SCvx did not converge ({res.status})"
+            return None, info
+        traj = res.trajectory
+        t_new = t + traj.t
+        m = min(cfg.n1, n)
+        terminal = m == n
+        g0 = i
+        region_Q = self._plan_Q[np.minimum(np.arange(g0, g0 + m), self._N - 1)]
+        region_Y = self._plan_Y[np.minimum(np.arange(g0, g0 + m), self._N - 1)]
+        try:
+            sf = short_horizon_funnel(
+                t_new[:m], traj.x[:m], traj.u[:m], sc.vehicle, sc.environment, sc.constraints,
+                self._funnel, self._dist, region_Q, region_Y, self._short, terminal=terminal,
+                rng=np.random.default_rng([sc.seed, 7_000 + self._count]))
+        except (FunnelInfeasible, FunnelSolveFailed, InfeasibleReference) as exc:
+            info["reason"] = f"funnel (3.89): {exc}"
+            return None, info
+        info.update(sdp_time_s=sf.sdp_time_s, gamma_time_s=sf.gamma_time_s,
+                    funnel_time_s=sf.total_time_s, sdp_status=sf.status,
+                    certified=sf.certified, certificate_margin=sf.worst_margin,
+                    entry=sf.entry.tolist(), t_final=float(t_new[-1]))
+        tail = (self._plan_Q, self._plan_Y) if cfg.tail == "offline" else (None, None)
+        return _make_law(t_new, traj.x, traj.u, sf.Q, sf.Y, i, self._p, *tail), info
+
+    def _schedule(self, t: float, x: np.ndarray) -> tuple[dict[str, Any], list]:
+        """Run, skip or apply recomputations due at ``t``; returns /pdg/solver info, events."""
+        info: dict[str, Any] = {}
+        events: list = []
+        cfg = self._cfg
+        if self._pending is not None and t >= self._pending.apply_at - 1e-9:
+            self._law = self._pending.law
+            self.final_time = float(self._law.t[-1])
+            events.append(("recompute_applied", {
+                "recompute_index": self._pending.info["recompute_index"],
+                "latency_s": self._pending.info["latency_s"], "t_final": self.final_time}))
+            self._pending = None
+        eps = 1e-9 * max(1.0, abs(t))
+        while self._due():
+            law = self._pending.law if self._pending is not None else self._law
+            if t < law.node_time(self._next_node) - eps:
+                break
+            if self._pending is not None:
+                events.append(("recompute_skipped", {
+                    "node": self._next_node,
+                    "reason": "previous recomputation still pending (latency)"}))
+                self._next_node += cfg.n1 - 1
+                continue
+            start = self._clock()
+            new, rec = self._recompute(t, x)
+            elapsed = self._clock() - start
+            latency = {"zero": 0.0, "measured": elapsed, "fixed": cfg.latency_s}[cfg.latency]
+            rec.update(t=float(t), wall_time_s=elapsed, latency_s=latency,
+                       period_s=float(law.node_time(self._next_node + cfg.n1 - 1)
+                                      - law.node_time(self._next_node)))
+            self.records.append(rec)
+            self._count += 1
+            self._next_node += cfg.n1 - 1
+            info.update(rec)
+            if new is None:
+                events.append(("recompute_failed", {"reason": rec["reason"],
+                                                     "node": rec["recompute_node"]}))
+                continue
+            self._pending = _Pending(apply_at=t + latency, law=new, info=rec)
+            if latency <= 0.0:
+                self._law = new
+                self.final_time = float(new.t[-1])
+                events.append(("recompute_applied", {"recompute_index": rec["recompute_index"],
+                                                     "latency_s": 0.0,
+                                                     "t_final": self.final_time}))
+                self._pending = None
+            break
+        return info, events
+
+    # ------------------------------------------------------------------ control
+    def _hold(self, t: float) -> float:
+        t_f = self.final_time
+        if t < t_f and t + self._period > t_f:
+            return t_f - t
+        return self._period
+
+    def update(self, t: float, x: np.ndarray) -> ControlUpdate:
+        """Recompute when due, then the funnel law of the reference flown, limited."""
+        start = time.perf_counter()
+        fresh = self._t_prev is None or t <= self._t_prev
+        if fresh:
+            self._active = (False, False)
+        x = np.asarray(x, float)
+        info, events = self._schedule(float(t), x)
+        law = self._law
+        b = min(t + self._period, float(law.t[-1]))
+        u_ff = foh_hold_mean(law.t, law.u, t, b) if b > t else None
+        u_law, x_ref, u_ref, V = law.law.control(t, x, u_ff)
+        u, saturated = saturate(u_law, self._constraints)
+        limited = False
+        if self._actuators is not None:
+            if fresh:
+                self._actuators.reset()
+            u_rate = self._actuators.update(u, self._hold(t))
+            scale = max(1.0, float(np.abs(u).max()))
+            limited = bool(np.abs(u_rate - u).max() > _RATE_TOL * scale)
+            u = u_rate
+        self._t_prev = float(t)
+        for name, now, before in (("saturation", saturated, self._active[0]),
+                                  ("rate_limit", limited, self._active[1])):
+            if now and not before:
+                events.append(name)
+        self._active = (saturated, limited)
+        status = "saturated" if saturated else "rate_limited" if limited else "ok"
+        if info.get("reason"):
+            status = "recompute_failed"
+        info.update(saturated=saturated, rate_limited=limited, law_first_node=law.first)
+        return ControlUpdate(u=u, x_ref=x_ref, u_ref=u_ref, status=status,
+                             solve_time_s=time.perf_counter() - start, V=V, info=info,
+                             events=tuple(events))

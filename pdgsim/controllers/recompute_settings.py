@@ -1,0 +1,75 @@
+"""Settings of the recomputation controller: the ``[recompute]`` table of a scenario file.
+
+Thesis §3.7 / §4.4 values as defaults: N1 = 4, last recomputation 8 nodes before the end,
+w_Q = 15 and λ_w = 0.01 (as the offline funnel's (3.82)/(3.86)). Latency defaults to
+``"measured"``: a recomputation's result takes effect only after the wall time it took has passed
+in simulated time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: Accepted values of :attr:`RecomputeSettings.latency`.
+LATENCY_MODES = ("zero", "measured", "fixed")
+#: Accepted values of :attr:`RecomputeSettings.multipliers`.
+RECOMPUTE_MULTIPLIERS = ("channels", "single", "none")
+#: Accepted values of :attr:`RecomputeSettings.tail`.
+TAILS = ("offline", "hold")
+
+
+@dataclass(frozen=True)
+class RecomputeSettings:
+    """``[recompute]`` table (thesis Algorithm 2).
+
+    Attributes
+    ----------
+    n1 : N1, nodes of each short-horizon funnel (3.89); a recomputation every N1 − 1 nodes
+    last_margin : no recomputation once fewer than this many node intervals remain (thesis 8)
+    w_q : weight w_Q of the later-node bounds λ_i^Q in (3.89)
+    lambda_w : λ_w of the robust condition (3.86)
+    disturbance_scale : factor on the scenario's eq. (4.5) bounds used in (3.86); at the full
+        bounds (1.0) (3.86) is infeasible on the thesis case (measured, see the controller)
+    multipliers : nonlinear channels in (3.89): ``"channels"`` (the offline synthesis's, γ
+        sampled on the new stretch), ``"single"`` (multiplier (3.67)) or ``"none"`` (γ = 0, the
+        linearisation: an SDP with 13×13 LMIs, several times faster)
+    gamma_samples : samples per node of the γ estimate (3.72) of each recomputation
+    latency : ``"zero"`` (the thesis: results apply at once), ``"measured"`` (default: after the
+        measured wall time, in simulated time) or ``"fixed"`` (after ``latency_s``)
+    latency_s : latency of ``"fixed"``, s
+    cones : impose the recursive-feasibility cones (first N1 re-planned nodes inside the funnel
+        flown) in the re-plan
+    tail : funnel past the N1 solved nodes: ``"offline"`` (the plan's funnel at the same global
+        nodes, along the new reference) or ``"hold"`` (the last solved node held)
+    """
+
+    n1: int = 4
+    last_margin: int = 8
+    w_q: float = 15.0
+    lambda_w: float = 0.01
+    disturbance_scale: float = 0.1
+    multipliers: str = "none"
+    gamma_samples: int = 100
+    latency: str = "measured"
+    latency_s: float = 0.0
+    cones: bool = True
+    tail: str = "offline"
+
+
+#: Range checks of the ``[recompute]`` keys: key → (lower, upper, strict-lower).
+RECOMPUTE_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
+    "recompute.n1": (2, 1000, False),
+    "recompute.last_margin": (1, 1000, False),
+    "recompute.w_q": (0.0, None, False),
+    "recompute.lambda_w": (0.0, None, True),
+    "recompute.disturbance_scale": (0.0, None, False),
+    "recompute.gamma_samples": (1, 1_000_000, False),
+    "recompute.latency_s": (0.0, 3600.0, False),
+}
+
+#: String keys and their accepted values.
+RECOMPUTE_CHOICES: dict[str, tuple[str, ...]] = {
+    "recompute.latency": LATENCY_MODES,
+    "recompute.multipliers": RECOMPUTE_MULTIPLIERS,
+    "recompute.tail": TAILS,
+}
