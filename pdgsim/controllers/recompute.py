@@ -165,6 +165,9 @@ class RecomputeController:
         self.final_time = float(plan.t[-1])
         #: one record per recomputation (also logged on /pdg/solver)
         self.records: list[dict[str, Any]] = []
+        #: (t applied, node times, reference states, solved Q) of every law flown, for figures
+        self.laws: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = [
+            (float(plan.t[0]), self._law.t, self._law.x, self._law.Q)]
 
     # ------------------------------------------------------------------ recomputation
     def _due(self) -> bool:
@@ -230,6 +233,7 @@ class RecomputeController:
         cfg = self._cfg
         if self._pending is not None and t >= self._pending.apply_at - 1e-9:
             self._law = self._pending.law
+            self._remember(t)
             self.final_time = float(self._law.t[-1])
             events.append(("recompute_applied", {
                 "recompute_index": self._pending.info["recompute_index"],
@@ -264,6 +268,7 @@ class RecomputeController:
             self._pending = _Pending(apply_at=t + latency, law=new, info=rec)
             if latency <= 0.0:
                 self._law = new
+                self._remember(t)
                 self.final_time = float(new.t[-1])
                 events.append(("recompute_applied", {"recompute_index": rec["recompute_index"],
                                                      "latency_s": 0.0,
@@ -271,6 +276,10 @@ class RecomputeController:
                 self._pending = None
             break
         return info, events
+
+    def _remember(self, t: float) -> None:
+        law = self._law
+        self.laws.append((float(t), law.t, law.x, law.Q[:law.solved]))
 
     # ------------------------------------------------------------------ control
     def _hold(self, t: float) -> float:

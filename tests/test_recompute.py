@@ -1,0 +1,180 @@
+"""The recomputation controller (thesis Algorithm 2, eq. (3.89)) on the small N = 5 funnel case.
+
+Independent references: V = ηᵀQ⁻¹η computed here with a linear solve (not the cone code), the
+offline funnel law of :class:`pdgsim.controllers.funnel.FunnelController` for "the old law keeps
+flying", and a fake clock whose readings fix the latency the controller must apply.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from guidance.funnel.short_horizon import ShortHorizonSettings, short_horizon_funnel
+from guidance.landing import landing_problem
+from guidance.replan import funnel_cones, replan, tail_guess
+from guidance.scvx import SCvxSettings
+from pdgsim.cli import main
+from pdgsim.controllers.funnel import FunnelController
+from pdgsim.controllers.recompute import RecomputeController
+from pdgsim.controllers.recompute_settings import RecomputeSettings
+from pdgsim.files.planfile import save_plan
+from pdgsim.planning import scvx_settings
+from pdgsim.runner import simulate
+from pdgsim.simulation.plants import make_plant
+from tests.conftest import SCENARIOS, SMALL
+
+#: N = 5: N1 = 3 recomputes at nodes 0 and 2 (the thesis's margin of 8 would leave none).
+SETTINGS = RecomputeSettings(n1=3, last_margin=1, latency="zero")
+
+
+def _problem(scenario, x, n):
+    pr = scenario.planner
+    return landing_problem(scenario.vehicle, scenario.environment, scenario.constraints, x,
+                           scenario.terminal_state(), n, speed_margin=pr.speed_margin,
+                           throttle_rate_margin=pr.throttle_rate_margin,
+                           gimbal_rate_margin=pr.gimbal_rate_margin)
+
+
+def _V(Q, eta):
+    return float(eta @ np.linalg.solve(Q, eta))
+
+
+def test_replanned_reference_starts_inside_the_current_funnel(small_case):
+    """The cones hold the re-planned nodes 1..N1-1 inside the funnel flown; without them the
+    same re-plan leaves it. The funnel is the plan's scaled so that the free re-plan's largest
+    V is 2: the cones must bind, at radius 1/√2 of the free deviation."""
+    scenario, plan, _ = small_case
+    rng = np.random.default_rng(3)
+    x = plan.x[1].copy()
+    x[1:4] += rng.uniform(-3.0, 3.0, 3)
+    x[4:7] += rng.uniform(-0.5, 0.5, 3)
+    guess = tail_guess(plan.t, plan.x, plan.u, 1, plan.t[1], x)
+    problem = _problem(scenario, x, 4)
+    free = replan(problem, guess, None, scvx_settings(scenario))
+    assert free.converged
+    v_plan = max(_V(plan.Q[1 + k], free.trajectory.x[k] - plan.x[1 + k]) for k in (1, 2))
+    Q = plan.Q[1:4] * (v_plan / 2.0)
+    v_free = [_V(Q[k], free.trajectory.x[k] - plan.x[1 + k]) for k in (1, 2)]
+    cones = funnel_cones(x, np.vstack([x, plan.x[2:4]]), Q)  # measured state at the centre
+    held = replan(problem, guess, cones, scvx_settings(scenario))
+    assert held.converged, held.status
+    v_held = [_V(Q[k], held.trajectory.x[k] - plan.x[1 + k]) for k in (1, 2)]
+    assert max(v_free) == pytest.approx(2.0)  # the unconstrained re-plan leaves the funnel
+    assert max(v_held) <= 1.0 + 1e-5
+    np.testing.assert_allclose(held.trajectory.x[0], x, atol=1e-6)  # starts at the measurement
+
+
+def test_short_horizon_funnel_meets_its_bounds_and_lmis(small_case):
+    """(3.89) on a stretch: certified LMIs, Q_i ⪯ Q_max,i (eigenvalues), K = Y Q⁻¹."""
+    scenario, plan, _ = small_case
+    fs = scenario.extra["funnel"]
+    bounds = 0.1 * np.array([0.1] * 7 + [0.01] * 6)
+    sf = short_horizon_funnel(plan.t[:3], plan.x[:3], plan.u[:3], scenario.vehicle,
+                              scenario.environment, scenario.constraints, fs, bounds,
+                              plan.Q[:3], plan.Y[:3], ShortHorizonSettings(multipliers="none"))
+    from guidance.funnel.feasible import feasible_ellipsoids
+    q_max, _ = feasible_ellipsoids(plan.x[:3], plan.u[:3], scenario.vehicle,
+                                   scenario.constraints, fs, terminal=False)
+    assert sf.certified
+    for Q, Qm in zip(sf.Q, q_max):
+        d = 1.0 / np.sqrt(np.diag(Qm))
+        assert np.linalg.eigvalsh(Q * np.outer(d, d))[-1] <= 1.0 + 1e-9
+        assert np.linalg.eigvalsh(Q)[0] > 0.0
+    np.testing.assert_allclose(sf.K @ sf.Q, sf.Y, rtol=1e-8, atol=1e-8 * np.abs(sf.Y).max())
+
+
+def _fly(scenario, plan, ctrl):
+    plant = make_plant("analytic", scenario)
+    return simulate(scenario, plan, ctrl, plant, None, x0=plan.x[0])
+
+
+def test_forced_scvx_failure_keeps_the_old_law_and_logs(small_case):
+    """SCvx limited to one iteration cannot converge: every recomputation fails, the event says
+    why, and the controls are the offline funnel law's (FunnelController) at every sample."""
+    scenario, plan, _ = small_case
+    ctrl = RecomputeController(plan, scenario, settings=SETTINGS,
+                               scvx=SCvxSettings(max_iterations=1))
+    ref = FunnelController(plan, scenario)
+    rng = np.random.default_rng(0)
+    for t in (0.0, plan.t[2] + 1e-3, plan.t[3]):
+        x = plan.x[0] if t == 0.0 else plan.x[2] + rng.normal(0.0, 0.01, 13)
+        a, b = ctrl.update(t, x), ref.update(t, x)
+        np.testing.assert_allclose(a.u, b.u, rtol=1e-12)
+    failed = [r for r in ctrl.records if "reason" in r]
+    assert len(failed) == 2 and all("SCvx did not converge" in r["reason"] for r in failed)
+    result = _fly(scenario, plan, RecomputeController(plan, scenario, settings=SETTINGS,
+                                                      scvx=SCvxSettings(max_iterations=1)))
+    events = [e for e in result.events if e["event"] == "recompute_failed"]
+    assert len(events) == 2 and "iteration limit" in events[0]["reason"]
+
+
+class FakeClock:
+    """Each reading advances by ``step`` s: a recomputation (two readings) 'takes' ``step``."""
+
+    def __init__(self, step: float):
+        self.now, self.step = 0.0, step
+
+    def __call__(self) -> float:
+        self.now += self.step
+        return self.now
+
+
+def test_measured_latency_delays_the_switch_by_the_time_measured(small_case):
+    scenario, plan, _ = small_case
+    latency = 0.3
+    cfg = dataclasses.replace(SETTINGS, latency="measured")
+    ctrl = RecomputeController(plan, scenario, settings=cfg, clock=FakeClock(latency))
+    ref = FunnelController(plan, scenario)
+    dt = 1.0 / scenario.sim.sample_rate_hz
+    x = plan.x[0]
+    first = ctrl.update(0.0, x)
+    assert first.info["latency_s"] == pytest.approx(latency)
+    assert not any(e[0] == "recompute_applied" for e in first.events if not isinstance(e, str))
+    t = dt
+    while t < latency - 1e-9:  # the old (offline) law flies meanwhile
+        upd = ctrl.update(t, x)
+        np.testing.assert_allclose(upd.u, ref.update(t, x).u, rtol=1e-12)
+        assert ctrl.final_time == plan.t[-1]
+        t += dt
+    upd = ctrl.update(t, x)  # first sample at or after t0 + latency
+    applied = [e for e in upd.events if not isinstance(e, str) and e[0] == "recompute_applied"]
+    assert applied and applied[0][1]["latency_s"] == pytest.approx(latency)
+    assert t == pytest.approx(latency, abs=dt)
+    assert ctrl.final_time == pytest.approx(ctrl.records[0]["t_final"])
+    assert np.abs(upd.u - ref.update(t, x).u).max() > 1e-6  # now the new law
+
+
+def test_zero_latency_flight_lands_and_logs_each_recomputation(small_case):
+    scenario, plan, _ = small_case
+    ctrl = RecomputeController(plan, scenario, settings=SETTINGS)
+    result = _fly(scenario, plan, ctrl)
+    assert result.reason == "plan_end"
+    assert [r["recompute_node"] for r in ctrl.records] == [0, 2]
+    for r in ctrl.records:
+        assert "reason" not in r, r.get("reason")
+        assert r["scvx_iterations"] >= 1 and r["sdp_time_s"] > 0 and len(r["entry"]) == 13
+    assert result.t_end == pytest.approx(ctrl.final_time)
+    goal = np.asarray(scenario.target.position)
+    assert np.linalg.norm(result.x_final[1:4] - goal) < 4.0
+
+
+@pytest.mark.parametrize("override, key", [
+    ('recompute.latency="slow"', "recompute.latency"),
+    ("recompute.n1=1", "recompute.n1"),
+    ("recompute.lambda_w=0.0", "recompute.lambda_w"),
+    ("recompute.bogus=1", "recompute.bogus"),
+    ('recompute.multipliers="all"', "recompute.multipliers"),
+])
+def test_bad_recompute_input_exits_2(small_case, tmp_path, capsys, override, key):
+    _, plan, _ = small_case
+    path = tmp_path / "plan.npz"
+    save_plan(plan, path)
+    code = main(["run", str(SCENARIOS / "thesis_funnel.toml"), *sum((["--set", s] for s in SMALL),
+                 []), "--set", override, "--controller", "recompute", "--plant", "analytic",
+                 "--plan", str(path), "--out", str(tmp_path / "run.mcap")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert key in err and len(err.splitlines()) == 1

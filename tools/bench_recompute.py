@@ -1,0 +1,150 @@
+"""Benchmark of the recomputation controller (thesis Algorithm 2): times over a flight's
+recomputations, and the figures of a flight.
+
+One disturbed flight (eq. (4.5)) of a plan with its funnel on the analytic plant, from the
+plan's initial state or from a seeded state of the thesis (4.4) entry; over its recomputations:
+warm-started SCvx wall time and iterations, the (3.89) SDP time, the whole recomputation against
+its period (N1 − 1 nodes of flight). min / median / max over the recomputations of ``--flights``
+flights. With ``--plots DIR``: the references flown and the funnel projections (±√Q_ii on the
+solved nodes) over the flight (thesis Figs. 4.113-4.124 style), and recomputation times against
+the period.
+
+    python tools/bench_recompute.py [--plan /work/wt/plans/thesis_funnel_N30.npz]
+        [--flights 1] [--latency zero] [--multipliers none] [--plots DIR]
+
+(This file stands in for the ``recompute`` section of tools/bench_controllers.py, which was not
+in main when it was written.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from pdgsim.controllers.recompute import RecomputeController
+from pdgsim.files.planfile import load_plan
+from pdgsim.files.scenario import _apply_override, from_dict
+from pdgsim.runner import disturbance_for, run_rng, simulate
+from pdgsim.simulation.plants import make_plant
+
+#: Half-widths of the thesis's funnel entry, eq. (4.4) (mass, r, v, Θ in rad, ω).
+ENTRY_44 = np.concatenate([[99.98], [58.24, 58.36, 65.44], [9.31, 9.34, 8.56],
+                           np.radians([14.44, 14.44, 14.86]), [0.1224, 0.1226, 0.1065]])
+
+
+def entry_state(x_ref0: np.ndarray, seed: int, i: int) -> np.ndarray:
+    """A state drawn uniformly in the axis-aligned (4.4) ellipsoid about x̄(t0), run i."""
+    rng = np.random.default_rng([seed, i])
+    d = rng.standard_normal(13)
+    d /= np.linalg.norm(d)
+    return x_ref0 + ENTRY_44 * d * rng.uniform() ** (1.0 / 13)
+
+
+def stats(values) -> str:
+    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], float)
+    if v.size == 0:
+        return "-"
+    return f"{v.min():.3f} / {np.median(v):.3f} / {v.max():.3f} s (n = {v.size})"
+
+
+def plots(ctrl: RecomputeController, times: np.ndarray, states: np.ndarray, out: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    names = ["x", "y", "z", "vx", "vy", "vz"]
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7), sharex=True)
+    for j, ax in enumerate(axes.ravel()):
+        col = 1 + j
+        for k, (t_on, t, x, Q) in enumerate(ctrl.laws):
+            lab = "offline plan" if k == 0 else None
+            ax.plot(t, x[:, col], color="0.6" if k == 0 else f"C{k % 10}", lw=1, label=lab)
+            m = len(Q)
+            half = np.sqrt(Q[:, col, col])
+            if k > 0:
+                ax.fill_between(t[:m], x[:m, col] - half, x[:m, col] + half,
+                                color=f"C{k % 10}", alpha=0.25)
+        ax.plot(times, states[:, col], "k", lw=1.5, label="flown")
+        ax.set_title(names[j])
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    for ax in axes[1]:
+        ax.set_xlabel("t (s)")
+    fig.suptitle("recompute: references and (3.89) funnel projections ±√Q_ii over the flight")
+    fig.tight_layout()
+    fig.savefig(out / "recompute_references.png", dpi=110)
+    plt.close(fig)
+    recs = ctrl.records
+    fig, ax = plt.subplots(figsize=(8, 4))
+    idx = np.arange(len(recs))
+    ax.bar(idx - 0.2, [r["scvx_time_s"] for r in recs], 0.4, label="SCvx")
+    ax.bar(idx + 0.2, [r.get("funnel_time_s", 0.0) for r in recs], 0.4, label="(3.89)")
+    ax.plot(idx, [r["period_s"] for r in recs], "k_", ms=20, mew=2, label="period (N1-1 nodes)")
+    ax.set_xlabel("recomputation")
+    ax.set_ylabel("wall time (s)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "recompute_times.png", dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--plan", default="/work/wt/plans/thesis_funnel_N30.npz")
+    ap.add_argument("--flights", type=int, default=1)
+    ap.add_argument("--latency", default="zero", choices=("zero", "measured"))
+    ap.add_argument("--multipliers", default="none", choices=("none", "single", "channels"))
+    ap.add_argument("--entry", action="store_true", help="start in the (4.4) entry")
+    ap.add_argument("--plots", type=Path)
+    args = ap.parse_args()
+    plan = load_plan(args.plan)
+    raw = tomllib.loads(str(plan.scenario))
+    for item in ("disturbance.enabled=true", f'recompute.latency="{args.latency}"',
+                 f'recompute.multipliers="{args.multipliers}"'):
+        _apply_override(raw, item, "<bench>")
+    scenario = from_dict(raw, "<bench>")
+    recs, walls = [], []
+    for i in range(args.flights):
+        x0 = entry_state(plan.x[0], scenario.seed, i) if args.entry else plan.x[0]
+        dist_rng, plant_rng = run_rng(scenario.seed, i)
+        dist = disturbance_for(scenario, plan, dist_rng)
+        plant = make_plant("analytic", scenario, disturbance=dist, rng=plant_rng)
+        ctrl = RecomputeController(plan, scenario)
+        t0 = time.perf_counter()
+        times, states = [], []
+        update = ctrl.update
+
+        def logged_update(t, x):  # the samples the controller saw
+            times.append(t)
+            states.append(np.array(x, float))
+            return update(t, x)
+        ctrl.update = logged_update
+        res = simulate(scenario, plan, ctrl, plant, None, x0=x0, disturbance=dist)
+        walls.append(time.perf_counter() - t0)
+        recs.extend(ctrl.records)
+        err = np.linalg.norm(res.x_final[1:4] - np.asarray(scenario.target.position))
+        print(f"flight {i}: {res.reason}, t_f {res.t_end:.2f} s, miss {err:.2f} m, "
+              f"{len(ctrl.records)} recomputations "
+              f"({sum('reason' in r for r in ctrl.records)} failed), wall {walls[-1]:.1f} s")
+        if args.plots is not None and i == 0:
+            plots(ctrl, np.asarray(times), np.asarray(states), args.plots)
+    ok = [r for r in recs if "reason" not in r]
+    print(f"plan {args.plan}: N1 = {scenario.extra['recompute'].n1}, multipliers "
+          f"{args.multipliers}, latency {args.latency}")
+    print("warm-started SCvx        min / median / max:", stats(r["scvx_time_s"] for r in recs))
+    print("SCvx iterations          min / median / max:",
+          stats(r["scvx_iterations"] for r in recs).replace(" s", ""))
+    print("(3.89) SDP (Clarabel)    min / median / max:", stats(r["sdp_time_s"] for r in ok))
+    print("(3.89) total (setup+γ+SDP+certificate):    ", stats(r["funnel_time_s"] for r in ok))
+    print("whole recomputation      min / median / max:", stats(r["wall_time_s"] for r in recs))
+    print("period (N1 - 1 nodes)    min / median / max:", stats(r["period_s"] for r in recs))
+    within = sum(r["wall_time_s"] <= r["period_s"] for r in recs)
+    print(f"within their period: {within} / {len(recs)}; failed: {len(recs) - len(ok)}")
+
+
+if __name__ == "__main__":
+    main()
