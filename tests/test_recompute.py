@@ -172,9 +172,10 @@ def test_bad_recompute_input_exits_2(small_case, tmp_path, capsys, override, key
     _, plan, _ = small_case
     path = tmp_path / "plan.npz"
     save_plan(plan, path)
-    code = main(["run", str(SCENARIOS / "thesis_funnel.toml"), *sum((["--set", s] for s in SMALL),
-                 []), "--set", override, "--controller", "recompute", "--plant", "analytic",
-                 "--plan", str(path), "--out", str(tmp_path / "run.mcap")])
+    sets = [arg for s in SMALL for arg in ("--set", s)]
+    code = main(["run", str(SCENARIOS / "thesis_funnel.toml"), *sets, "--set", override,
+                 "--controller", "recompute", "--plant", "analytic", "--plan", str(path),
+                 "--out", str(tmp_path / "run.mcap")])
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert key in err and len(err.splitlines()) == 1

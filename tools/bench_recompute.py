@@ -118,7 +118,7 @@ def main() -> None:
         times, states = [], []
         update = ctrl.update
 
-        def logged_update(t, x):  # the samples the controller saw
+        def logged_update(t, x, update=update, times=times, states=states):  # samples seen
             times.append(t)
             states.append(np.array(x, float))
             return update(t, x)
