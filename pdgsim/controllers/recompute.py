@@ -219,7 +219,8 @@ class RecomputeController:
         except (FunnelInfeasible, FunnelSolveFailed, InfeasibleReference) as exc:
             info["reason"] = f"funnel (3.89): {exc}"
             return None, info
-        info.update(sdp_time_s=sf.sdp_time_s, gamma_time_s=sf.gamma_time_s,
+        info.update(sdp_time_s=sf.sdp_time_s, sdp_build_time_s=sf.build_time_s,
+                    gamma_time_s=sf.gamma_time_s,
                     funnel_time_s=sf.total_time_s, sdp_status=sf.status,
                     certified=sf.certified, certificate_margin=sf.worst_margin,
                     entry=sf.entry.tolist(), t_final=float(t_new[-1]))
