@@ -26,6 +26,7 @@ CONTROLLERS: dict[str, str] = {
     "funnel": "pdgsim.controllers.funnel:FunnelController",
     "funnel-mpc": "pdgsim.controllers.funnel_mpc:FunnelMPCController",
     "standard-mpc": "pdgsim.controllers.standard_mpc:StandardMPCController",
+    "recompute": "pdgsim.controllers.recompute:RecomputeController",
 }
 
 

@@ -29,6 +29,11 @@ from guidance.funnel.settings import FunnelSettings
 from guidance.landing import MARGIN_MAX
 from guidance.params import Constraints, Environment, PlannerSettings, Vehicle
 from pdgsim.controllers.mpc_settings import MPC_RANGES, MPCSettings, check_mpc_settings
+from pdgsim.controllers.recompute_settings import (
+    RECOMPUTE_CHOICES,
+    RECOMPUTE_RANGES,
+    RecomputeSettings,
+)
 from pdgsim.controllers.settings import ControlSettings
 from pdgsim.errors import BadInput
 from pdgsim.simulation.plant_settings import PLANT_RANGES, PlantSettings
@@ -115,6 +120,7 @@ SECTIONS: dict[str, type] = {
     "funnel": FunnelSettings,
     "control": ControlSettings,
     "mpc": MPCSettings,
+    "recompute": RecomputeSettings,
 }
 
 #: key → (lower, upper, strict-lower): range checks applied after type checks.
@@ -157,6 +163,7 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     **PLANT_RANGES,
     **FUNNEL_RANGES,
     **MPC_RANGES,
+    **RECOMPUTE_RANGES,
 }
 _POSITIVE_VECTORS = ("vehicle.inertia",)
 
@@ -400,6 +407,11 @@ def _check_contradictions(s: Scenario) -> None:
     bad_mpc = check_mpc_settings(s.extra["mpc"]) if "mpc" in s.extra else None
     if bad_mpc is not None:
         fail(*bad_mpc)
+    rc = s.extra.get("recompute")
+    for key, accepted in RECOMPUTE_CHOICES.items():
+        if rc is not None and getattr(rc, key.split(".")[1]) not in accepted:
+            fail(key, f"must be one of {', '.join(accepted)} (got "
+                 f"{getattr(rc, key.split('.')[1])!r})")
 
 
 # ----------------------------------------------------------------------------- output
