@@ -19,6 +19,8 @@ COMMANDS = {
     "run": "fly a controller on a plant and log the run to MCAP",
     "report": "metrics and thesis-style figures from a run log",
     "campaign": "Monte Carlo campaign over controllers and plants",
+    "replay": "re-fly a run's logged controls open loop on another plant",
+    "compare": "state difference of two run logs over time",
 }
 
 

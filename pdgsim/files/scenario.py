@@ -32,6 +32,7 @@ from pdgsim.controllers.settings import ControlSettings
 from pdgsim.errors import BadInput
 from pdgsim.simulation.plant_settings import PLANT_RANGES, PlantSettings
 from pdgsim.simulation.wind import WIND_RANGES, WindSettings
+from pdgsim.studies.campaign.settings import CAMPAIGN_RANGES, CampaignSettings
 
 Vec3 = tuple[float, float, float]
 
@@ -113,6 +114,7 @@ SECTIONS: dict[str, type] = {
     "plant": PlantSettings,
     "funnel": FunnelSettings,
     "control": ControlSettings,
+    "campaign": CampaignSettings,
 }
 
 #: key → (lower, upper, strict-lower): range checks applied after type checks.
@@ -154,6 +156,7 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     **WIND_RANGES,
     **PLANT_RANGES,
     **FUNNEL_RANGES,
+    **CAMPAIGN_RANGES,
 }
 _POSITIVE_VECTORS = ("vehicle.inertia",)
 

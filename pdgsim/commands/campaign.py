@@ -1,0 +1,73 @@
+"""``pdgsim campaign SCENARIO --controllers C1,C2 --plants P1,P2 --runs N --out DIR``: Monte Carlo.
+
+Options: ``--set KEY=VALUE`` (repeatable), ``--sweep KEY=V1,V2,...`` (repeatable; the grid of all
+values; ``K1,K2=[a1,b1],[a2,b2]`` sweeps keys together), ``--workers W`` (default: the machine's
+cores), ``--executor local|dask`` with ``--scheduler ADDRESS``, ``--resume``, ``--plan FILE``
+(seed the plan cache), ``--quiet``, ``--no-figures``. See :mod:`pdgsim.studies.campaign.engine`
+for what it does and DESIGN.md for the directory it writes. Exit 0 when every run was flown
+(landed or not), 1 when a plan could not be made or a run raised an error, 2 on bad input
+(before any run starts).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from pdgsim.cli import add_scenario_arguments
+from pdgsim.errors import BadInput, JobFailed
+
+
+def _list(text: str) -> tuple[str, ...]:
+    return tuple(s.strip() for s in text.split(",") if s.strip())
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_scenario_arguments(parser)
+    parser.add_argument("--controllers", required=True, metavar="C1,C2,...",
+                        help="controllers to fly (comma-separated)")
+    parser.add_argument("--plants", required=True, metavar="P1,P2,...",
+                        help="plants to fly them on (comma-separated)")
+    parser.add_argument("--runs", required=True, type=int, metavar="N",
+                        help="runs per controller x plant x sweep point")
+    parser.add_argument("--out", required=True, metavar="DIR", help="campaign directory")
+    parser.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...",
+                        help="sweep a scenario key (TOML values); repeatable: the grid of all "
+                        "values; K1,K2=[a1,b1],[a2,b2] sweeps keys together")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="W",
+                        help="parallel runs (default: the machine's cores)")
+    parser.add_argument("--executor", default="local", metavar="local|dask",
+                        help="local processes (default) or a dask.distributed cluster")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="dask scheduler address (default with dask: a LocalCluster)")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the campaign in DIR, skipping runs already complete")
+    parser.add_argument("--plan", action="append", default=[], metavar="PLAN.npz",
+                        help="a plan file to use for the sweep points whose planning scenario "
+                        "it was made from (copied into the cache)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar (CI logs)")
+    parser.add_argument("--no-figures", action="store_true", help="skip the summary figures")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pdgsim.studies.campaign.engine import CampaignSpec, run_campaign
+    from pdgsim.studies.campaign.summary import markdown, summarize, load_campaign
+
+    spec = CampaignSpec(
+        scenario=args.scenario, controllers=_list(args.controllers), plants=_list(args.plants),
+        runs=args.runs, out_dir=Path(args.out), overrides=tuple(args.overrides),
+        sweeps=tuple(args.sweep), workers=args.workers, executor=args.executor,
+        scheduler=args.scheduler, resume=args.resume, quiet=args.quiet,
+        plan_files=tuple(args.plan), figures=not args.no_figures)
+    try:
+        outcome = run_campaign(spec)
+    except OSError as exc:
+        raise BadInput(f"--out: {args.out}: cannot write ({exc.strerror or exc})") from None
+    manifest, rows = load_campaign(args.out)
+    print(markdown(summarize(manifest, rows), f"Campaign {args.out}"), end="")
+    print(f"campaign: {outcome.ran} runs flown, {outcome.skipped} already complete; "
+          f"results in {Path(args.out) / 'results.csv'}")
+    if outcome.errors:
+        raise JobFailed(f"{outcome.errors} runs raised an error (see the 'error' column)")
+    return 0

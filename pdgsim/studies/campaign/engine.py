@@ -1,0 +1,300 @@
+"""A whole campaign: validate, plan, run every task, write ``results.csv`` and the summary.
+
+:func:`run_campaign` does, in order:
+
+1. **Validation, before anything runs** (:func:`prepare`): controller names against the registry
+   :data:`pdgsim.controllers.CONTROLLERS` (and their modules importable), plant names against
+   :data:`pdgsim.simulation.plants.PLANTS`, ``--runs``/``--workers``/``--executor``, every
+   ``--sweep`` (keys must be scenario keys) and the scenario of every sweep point (the full
+   scenario validation of :func:`pdgsim.files.scenario.load_scenario`, and the ``[campaign]``
+   table), the output directory (an existing campaign needs ``--resume``, and ``--resume`` needs
+   the same scenario and sweep). Any failure is :class:`pdgsim.errors.BadInput` (exit 2).
+2. **Plans**: one per distinct planning scenario (:mod:`pdgsim.studies.campaign.plans`), cached
+   in the directory; ``--plan`` files seed the cache. Then every controller is built once on
+   every plan and the first initial state drawn, so a controller that cannot fly a plan (e.g.
+   ``funnel`` without a funnel) is bad input before any run.
+3. **Runs**: tasks ordered run-major (run 0 of every point × controller × plant, then run 1, ...),
+   so a partial campaign holds complete pairs; ``--resume`` drops the tasks whose rows are done
+   (:func:`pdgsim.studies.campaign.results.done_rows`). Rows are appended as runs finish; a tqdm
+   bar shows runs done, successes and ETA.
+4. ``results.csv`` rewritten sorted by key, ``summary.md`` / ``summary.json`` / figures.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pdgsim.controllers import CONTROLLER_NAMES, CONTROLLERS, make_controller
+from pdgsim.errors import BadInput
+from pdgsim.files.planfile import load_plan
+from pdgsim.files.scenario import Scenario, load_scenario, to_toml
+from pdgsim.simulation.plants import PLANTS
+from pdgsim.studies.campaign import plans as plan_cache
+from pdgsim.studies.campaign.executors import EXECUTORS, execute
+from pdgsim.studies.campaign.results import (ResultsWriter, columns, done_rows, read_rows,
+                                             row_key, write_sorted)
+from pdgsim.studies.campaign.sweep import Sweep, grid, overrides, parse_sweep, toml_value
+from pdgsim.studies.campaign.tasks import Task, mcap_name
+from pdgsim.studies.initial_states import campaign_settings, draw_initial_state
+
+RESULTS = "results.csv"
+MANIFEST = "campaign.json"
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """What ``pdgsim campaign`` was asked to do (the command-line options)."""
+
+    scenario: str
+    controllers: tuple[str, ...]
+    plants: tuple[str, ...]
+    runs: int
+    out_dir: Path
+    overrides: tuple[str, ...] = ()
+    sweeps: tuple[str, ...] = ()
+    workers: int = 1
+    executor: str = "local"
+    scheduler: str | None = None
+    resume: bool = False
+    quiet: bool = False
+    plan_files: tuple[str, ...] = ()
+    figures: bool = True
+
+
+@dataclass
+class Prepared:
+    """A validated campaign: sweep points, their scenarios, and the manifest."""
+
+    spec: CampaignSpec
+    sweeps: list[Sweep]
+    points: list[dict[str, Any]]
+    scenarios: list[Scenario]
+    manifest: dict[str, Any]
+    plan_paths: list[Path] = field(default_factory=list)
+
+    @property
+    def sweep_keys(self) -> list[str]:
+        return [k for sw in self.sweeps for k in sw.keys]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """How a campaign went: rows in the file, runs done now, runs skipped as already done."""
+
+    rows: list[dict[str, str]]
+    ran: int
+    skipped: int
+    errors: int
+
+
+def _names(values: tuple[str, ...], kind: str) -> None:
+    if not values:
+        raise BadInput(f"--{kind}s: give at least one {kind}")
+    if len(set(values)) != len(values):
+        raise BadInput(f"--{kind}s: a {kind} is listed twice ({', '.join(values)})")
+
+
+def check_controllers(names: tuple[str, ...]) -> None:
+    """BadInput for an unknown or unavailable controller (registry and module import)."""
+    _names(names, "controller")
+    for name in names:
+        if name not in CONTROLLERS:
+            known = name in CONTROLLER_NAMES
+            raise BadInput(f"--controllers: {name}: "
+                           + ("not available yet" if known else "unknown controller")
+                           + f" (available: {', '.join(CONTROLLERS)})")
+        module = CONTROLLERS[name].split(":")[0]
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise BadInput(f"--controllers: {name}: not available ({exc})") from None
+
+
+def check_plants(names: tuple[str, ...]) -> None:
+    """BadInput for an unknown or unavailable plant."""
+    _names(names, "plant")
+    for name in names:
+        if name not in PLANTS:
+            raise BadInput(f"--plants: {name}: unknown plant (expected one of: "
+                           f"{', '.join(PLANTS)})")
+        try:
+            importlib.import_module(PLANTS[name].split(":")[0])
+        except ImportError as exc:
+            raise BadInput(f"--plants: {name}: not available ({exc})") from None
+
+
+def prepare(spec: CampaignSpec) -> Prepared:
+    """Step 1 of :func:`run_campaign`: every check that needs no plan (BadInput on failure)."""
+    check_controllers(spec.controllers)
+    check_plants(spec.plants)
+    if spec.runs < 1:
+        raise BadInput(f"--runs: must be >= 1 (got {spec.runs})")
+    if spec.workers < 1:
+        raise BadInput(f"--workers: must be >= 1 (got {spec.workers})")
+    if spec.executor not in EXECUTORS:
+        raise BadInput(f"--executor: must be one of {', '.join(EXECUTORS)} "
+                       f"(got {spec.executor!r})")
+    if spec.scheduler and spec.executor != "dask":
+        raise BadInput("--scheduler: only with --executor dask")
+    sweeps = [parse_sweep(s) for s in spec.sweeps]
+    points = grid(sweeps)
+    base = load_scenario(spec.scenario, list(spec.overrides))
+    scenarios = []
+    for j, point in enumerate(points):
+        sc = load_scenario(spec.scenario, list(spec.overrides) + overrides(point))
+        sc = dataclasses.replace(sc, source=f"{spec.scenario} (sweep point {j}: "
+                                 + (", ".join(overrides(point)) or "no sweep") + ")")
+        campaign_settings(sc)
+        scenarios.append(sc)
+    manifest = {
+        "scenario_file": str(spec.scenario), "overrides": list(spec.overrides),
+        "scenario": to_toml(base), "sweeps": [{"keys": list(sw.keys),
+                                               "values": [list(v) for v in sw.values]}
+                                              for sw in sweeps],
+        "points": [{k: toml_value(v) for k, v in p.items()} for p in points],
+        "controllers": list(spec.controllers), "plants": list(spec.plants), "runs": spec.runs,
+    }
+    _check_out_dir(spec, manifest)
+    for path in spec.plan_files:
+        if not Path(path).is_file():
+            raise BadInput(f"--plan: {path}: no such plan file")
+    return Prepared(spec, sweeps, points, scenarios, manifest)
+
+
+def _check_out_dir(spec: CampaignSpec, manifest: dict[str, Any]) -> None:
+    out = Path(spec.out_dir)
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out: {out}: not a directory")
+    if not out.parent.is_dir():
+        raise BadInput(f"--out: {out}: directory {out.parent} does not exist")
+    results = out / RESULTS
+    if results.exists() and not spec.resume:
+        raise BadInput(f"--out: {out}: holds a campaign already ({RESULTS}); pass --resume to "
+                       "continue it or choose another directory")
+    old = out / MANIFEST
+    if spec.resume and old.exists():
+        try:
+            prev = json.loads(old.read_text())
+        except (OSError, ValueError) as exc:
+            raise BadInput(f"--resume: {old}: unreadable ({exc})") from None
+        for key in ("scenario", "points"):
+            if prev.get(key) != manifest[key]:
+                raise BadInput(f"--resume: {old}: the campaign in {out} was made with a different "
+                               f"{'scenario' if key == 'scenario' else 'sweep'}; resume it with "
+                               "the same scenario, --set and --sweep options")
+
+
+def make_plans(prep: Prepared) -> list[Path]:
+    """Step 2: the cached plan of every sweep point, planned when missing (JobFailed if SCvx or
+    the funnel fail), and a check that every controller can be built on it."""
+    out = Path(prep.spec.out_dir)
+    verbose = not prep.spec.quiet
+    for path in prep.spec.plan_files:
+        funnels = {campaign_settings(sc).funnel for sc in prep.scenarios}
+        keys = {plan_cache.seed_cache(path, out, f) for f in funnels}
+        wanted = {plan_cache.plan_key(sc, campaign_settings(sc).funnel) for sc in prep.scenarios}
+        if not keys & wanted:
+            raise BadInput(f"--plan: {path}: its scenario differs from every sweep point's "
+                           "planning scenario (initial, target, planner, vehicle, environment, "
+                           "constraints, funnel, seed)")
+    paths: list[Path] = []
+    made: dict[Path, Path] = {}
+    for sc in prep.scenarios:
+        funnel = campaign_settings(sc).funnel
+        key_path = plan_cache.plan_file(out, plan_cache.plan_key(sc, funnel))
+        if key_path not in made:
+            made[key_path] = plan_cache.make_plan(sc, funnel, out, verbose=verbose)
+        paths.append(made[key_path].resolve())
+    checked: set[tuple[str, Path]] = set()
+    for sc, path in zip(prep.scenarios, paths):
+        plan = load_plan(path)
+        draw_initial_state(sc, plan, 0)
+        for name in prep.spec.controllers:
+            if (name, path) not in checked:
+                make_controller(name, plan, sc)
+                checked.add((name, path))
+    prep.plan_paths = paths
+    return paths
+
+
+def tasks_of(prep: Prepared) -> list[Task]:
+    """Every task of the campaign, run-major (see the module docstring)."""
+    out = str(Path(prep.spec.out_dir).resolve())
+    texts = [to_toml(sc) for sc in prep.scenarios]
+    sweep_values = [tuple((k, toml_value(v)) for k, v in p.items()) for p in prep.points]
+    tasks = []
+    for run in range(prep.spec.runs):
+        for j in range(len(prep.points)):
+            for ctrl in prep.spec.controllers:
+                for plant in prep.spec.plants:
+                    tasks.append(Task(point=j, controller=ctrl, plant=plant, run=run,
+                                      scenario=texts[j], plan=str(prep.plan_paths[j]),
+                                      out_dir=out, mcap=mcap_name(j, ctrl, plant, run),
+                                      sweep=sweep_values[j]))
+    return tasks
+
+
+def _progress(total: int, initial: int, quiet: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, disable=quiet, unit="run", desc="campaign",
+                dynamic_ncols=True, file=sys.stderr)
+
+
+def run_campaign(spec: CampaignSpec) -> Outcome:
+    """Run a whole campaign (see the module docstring).
+
+    Raises
+    ------
+    BadInput
+        Before any run, for every bad input.
+    JobFailed
+        A plan could not be made (SCvx or funnel synthesis failed).
+    """
+    prep = prepare(spec)
+    out = Path(spec.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    make_plans(prep)
+    tasks = tasks_of(prep)
+    header = columns(prep.sweep_keys)
+    _, old_rows = read_rows(out / RESULTS) if spec.resume else ([], [])
+    done = done_rows(out, old_rows)
+    done_keys = {row_key(r) for r in done}
+    todo = [t for t in tasks if t.key not in done_keys]
+    manifest = dict(prep.manifest, plans=sorted({p.name for p in prep.plan_paths}))
+    (out / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n")
+    writer = ResultsWriter(out / RESULTS, header, done)
+    rows = list(done)
+    wanted = {t.key for t in tasks}
+    successes = sum(r["success"] == "true" for r in rows if row_key(r) in wanted)
+    bar = _progress(len(tasks), len(tasks) - len(todo), spec.quiet)
+    ran = 0
+    try:
+        for row in execute(todo, spec.executor, spec.workers, spec.scheduler):
+            writer.add(row)
+            rows.append(row)
+            ran += 1
+            successes += row["success"] == "true"
+            bar.update(1)
+            bar.set_postfix_str(f"{successes} landed")
+    finally:
+        bar.close()
+        writer.close()
+    order = {"controller": {n: i for i, n in enumerate(spec.controllers)},
+             "plant": {n: i for i, n in enumerate(spec.plants)}}
+    write_sorted(out / RESULTS, header, rows, order)
+    from pdgsim.studies.campaign.summary import write_summary
+
+    write_summary(out, figures=spec.figures)
+    errors = sum(1 for r in rows if r.get("error"))
+    return Outcome(rows=rows, ran=ran, skipped=len(tasks) - len(todo), errors=errors)
+
+
+__all__ = ["CampaignSpec", "Outcome", "Prepared", "check_controllers", "check_plants",
+           "make_plans", "prepare", "run_campaign", "tasks_of"]

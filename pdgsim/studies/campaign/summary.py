@@ -1,0 +1,197 @@
+"""Campaign summary: success per controller × plant × sweep point with Wilson 95 % intervals,
+the thesis Table 4.3 beside it, per-criterion failure counts and robustness margins.
+
+Wilson score interval (95 %, z = 1.959964) for k successes in n runs, p̂ = k / n:
+
+    centre = (p̂ + z²/(2n)) / (1 + z²/n),
+    half   = z / (1 + z²/n) · sqrt(p̂ (1 − p̂) / n + z² / (4 n²)).
+
+Table 4.3 of the thesis (§4.5): successful landings out of 20 disturbed runs (eq. (4.5)) on the
+analytic model, criterion |r − r_goal| ≤ 4 m, |v_i − v_goal,i| ≤ 1 m/s, |Θ_i| ≤ 2°,
+|ω_i| ≤ 0.02 rad/s: funnel 3, funnel-MPC 18, standard MPC 0, recomputation 8.
+
+Robustness margin (when the campaign has exactly one ``--sweep``): per controller × plant, the
+largest sweep step (in the order given) whose success rate is ≥ 95 %.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+from pdgsim.errors import BadInput
+from pdgsim.studies.campaign.results import read_rows
+
+#: Thesis Table 4.3: controller → successful landings out of :data:`THESIS_RUNS`.
+THESIS_TABLE_4_3 = {"funnel": 3, "funnel-mpc": 18, "standard-mpc": 0, "recompute": 8}
+THESIS_RUNS = 20
+Z95 = 1.959963984540054
+CRITERIA = ("position", "velocity", "attitude", "omega")
+MARGIN_RATE = 0.95
+
+
+def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (see the module docstring); (0, 1) for
+    n = 0."""
+    if n <= 0:
+        return (0.0, 1.0)
+    p = k / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _median(values: list[float]) -> float | None:
+    v = sorted(x for x in values if math.isfinite(x))
+    if not v:
+        return None
+    m = len(v) // 2
+    return v[m] if len(v) % 2 else 0.5 * (v[m - 1] + v[m])
+
+
+def load_campaign(out_dir: str | Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
+    """The manifest and the rows of a campaign directory.
+
+    Raises
+    ------
+    BadInput
+        Not a campaign directory (no ``results.csv``).
+    """
+    out = Path(out_dir)
+    header, rows = read_rows(out / "results.csv")
+    if not header:
+        raise BadInput(f"{out}: no results.csv: not a campaign directory")
+    try:
+        manifest = json.loads((out / "campaign.json").read_text())
+    except (OSError, ValueError):
+        manifest = {}
+    return manifest, rows
+
+
+def summarize(manifest: dict[str, Any], rows: list[dict[str, str]]) -> dict[str, Any]:
+    """The summary as a JSON-ready dict: ``groups`` (one per point × controller × plant),
+    ``thesis_table_4_3``, ``margins``, ``points``."""
+    points = manifest.get("points") or [{}]
+    by: dict[tuple[int, str, str], list[dict[str, str]]] = defaultdict(list)
+    for r in rows:
+        by[(int(r["point"]), r["controller"], r["plant"])].append(r)
+    ctrl_order = {n: i for i, n in enumerate(manifest.get("controllers", []))}
+    plant_order = {n: i for i, n in enumerate(manifest.get("plants", []))}
+
+    def order(key: tuple[int, str, str]) -> tuple:
+        return (key[0], ctrl_order.get(key[1], 99), key[1], plant_order.get(key[2], 99), key[2])
+
+    groups = []
+    for key in sorted(by, key=order):
+        rs = by[key]
+        n = len(rs)
+        k = sum(r["success"] == "true" for r in rs)
+        lo, hi = wilson_interval(k, n)
+        fails = {c: sum(r.get(f"{c}_ok") == "false" for r in rs) for c in CRITERIA}
+        vel = [max(_float(r.get(f"velocity_error_{a}_mps", "")) for a in "xyz") for r in rs]
+        groups.append({
+            "point": key[0], "sweep": points[key[0]] if key[0] < len(points) else {},
+            "controller": key[1], "plant": key[2], "runs": n, "successes": k,
+            "rate": k / n if n else None, "wilson95": [lo, hi],
+            "thesis_table_4_3": (f"{THESIS_TABLE_4_3[key[1]]}/{THESIS_RUNS}"
+                                 if key[1] in THESIS_TABLE_4_3 else None),
+            "criterion_failures": fails,
+            "errors": sum(1 for r in rs if r.get("error")),
+            "solver_failures": sum(int(_float(r.get("solver_failures", "0")) or 0) for r in rs),
+            "median_position_error_m": _median([_float(r["position_error_m"]) for r in rs]),
+            "median_max_velocity_error_mps": _median(vel),
+            "median_fuel_kg": _median([_float(r.get("fuel_kg", "")) for r in rs]),
+        })
+    return {"groups": groups, "points": points,
+            "thesis_table_4_3": {"runs": THESIS_RUNS, "successes": THESIS_TABLE_4_3},
+            "margins": margins(manifest, groups)}
+
+
+def margins(manifest: dict[str, Any], groups: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per controller × plant, the largest sweep step with success ≥ 95 % (one sweep only)."""
+    sweeps = manifest.get("sweeps") or []
+    if len(sweeps) != 1:
+        return []
+    out = []
+    pairs = sorted({(g["controller"], g["plant"]) for g in groups},
+                   key=lambda p: [g["controller"] for g in groups].index(p[0]))
+    for ctrl, plant in pairs:
+        best = None
+        for g in groups:
+            if (g["controller"], g["plant"]) == (ctrl, plant) and g["rate"] is not None \
+                    and g["rate"] >= MARGIN_RATE:
+                if best is None or g["point"] > best["point"]:
+                    best = g
+        out.append({"controller": ctrl, "plant": plant, "keys": sweeps[0]["keys"],
+                    "largest_step_95": best["sweep"] if best else None,
+                    "point": best["point"] if best else None})
+    return out
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.0f}"
+
+
+def markdown(summary: dict[str, Any], title: str = "Campaign summary") -> str:
+    """``summary.md``: the success table, per-criterion failures and margins."""
+    lines = [f"# {title}", "",
+             "Success: thesis §4.5 criterion (|r − r_goal| ≤ 4 m, |v_i − v_goal,i| ≤ 1 m/s, "
+             "|Θ_i| ≤ 2°, |ω_i| ≤ 0.02 rad/s) at the end of the flight. 95 % Wilson intervals. "
+             f"Thesis Table 4.3: successes of {THESIS_RUNS} disturbed runs on the analytic model.",
+             "", "| point | sweep | controller | plant | success | rate % | Wilson 95 % | "
+             "Table 4.3 | fail r | fail v | fail Θ | fail ω | median |dr| m | errors |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for g in summary["groups"]:
+        sweep = ", ".join(f"{k}={v}" for k, v in g["sweep"].items()) or "-"
+        lo, hi = g["wilson95"]
+        f = g["criterion_failures"]
+        med = g["median_position_error_m"]
+        lines.append(
+            f"| {g['point']} | {sweep} | {g['controller']} | {g['plant']} | "
+            f"{g['successes']}/{g['runs']} | {_pct(g['rate'] or 0.0)} | "
+            f"{_pct(lo)}–{_pct(hi)} | {g['thesis_table_4_3'] or '-'} | {f['position']} | "
+            f"{f['velocity']} | {f['attitude']} | {f['omega']} | "
+            f"{'-' if med is None else f'{med:.3g}'} | {g['errors']} |")
+    if summary["margins"]:
+        keys = ", ".join(summary["margins"][0]["keys"])
+        lines += ["", f"## Robustness margin: largest step of ({keys}) with ≥ 95 % success", "",
+                  "| controller | plant | largest step |", "|---|---|---|"]
+        for m in summary["margins"]:
+            step = m["largest_step_95"]
+            text = ", ".join(f"{k}={v}" for k, v in step.items()) if step else "none"
+            lines.append(f"| {m['controller']} | {m['plant']} | {text} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_summary(out_dir: str | Path, figures: bool = True,
+                  plots_dir: str | Path | None = None) -> dict[str, Any]:
+    """Write ``summary.md``, ``summary.json`` (and the figures) of a campaign directory."""
+    out = Path(out_dir)
+    manifest, rows = load_campaign(out)
+    summary = summarize(manifest, rows)
+    if figures and rows:
+        from pdgsim.studies.campaign.figures import campaign_figures
+
+        fig_dir = Path(plots_dir) if plots_dir else out / "figures"
+        summary["figures"] = [str(p) for p in campaign_figures(out, manifest, rows, fig_dir)]
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n")
+    (out / "summary.md").write_text(markdown(summary, f"Campaign summary: {out.name}")
+                                    + "".join(f"\n![]({Path(p).relative_to(out)})\n"
+                                              for p in summary.get("figures", [])
+                                              if Path(p).is_relative_to(out)))
+    return summary
+
+
+__all__ = ["THESIS_TABLE_4_3", "load_campaign", "margins", "markdown", "summarize",
+           "wilson_interval", "write_summary"]

@@ -1,0 +1,206 @@
+"""One campaign run: what a worker executes (serial, process pool or Dask alike).
+
+:func:`run_task` flies run i of one controller on one plant at one sweep point, exactly as
+``pdgsim run --run-index i`` would (:func:`pdgsim.runner.simulate` with the generators of
+:func:`pdgsim.runner.run_rng`), from the initial state of
+:func:`pdgsim.studies.initial_states.draw_initial_state`, logs it to its MCAP under the campaign
+directory and returns its ``results.csv`` row. Everything a task needs travels in the task (the
+resolved scenario TOML, the plan file path, the output path), so a worker needs only the package
+and the campaign directory (a shared file system on a cluster).
+
+The MCAP is written as ``<name>.mcap.part`` and renamed when it is closed, so a log under its
+final name is always a finished one; a run killed in flight leaves only a ``.part`` file. The
+metrics are computed by :func:`pdgsim.metrics.run_metrics` on the messages as they were written
+(the same values the file holds, without reading it back).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pdgsim.controllers import make_controller
+from pdgsim.files.log import RunLogger
+from pdgsim.files.planfile import Plan, load_plan
+from pdgsim.files.runlog import RunLog
+from pdgsim.files.scenario import loads_scenario
+from pdgsim.metrics import run_metrics
+from pdgsim.runner import disturbance_for, run_metadata, run_rng, simulate
+from pdgsim.simulation.plants import make_plant
+from pdgsim.studies.initial_states import draw_initial_state
+
+#: Columns every row starts with (then one per swept key, then :data:`METRIC_COLUMNS`).
+HEAD_COLUMNS = ("run", "seed", "controller", "plant", "point")
+#: Columns after the swept keys.
+METRIC_COLUMNS = (
+    "success", "position_ok", "velocity_ok", "attitude_ok", "omega_ok",
+    "position_error_m", "velocity_error_x_mps", "velocity_error_y_mps", "velocity_error_z_mps",
+    "euler_x_deg", "euler_y_deg", "euler_z_deg", "omega_x_radps", "omega_y_radps",
+    "omega_z_radps", "criterion_at", "criterion_t", "td_vertical_speed_mps",
+    "td_horizontal_speed_mps", "td_tilt_deg", "upright", "fuel_kg", "max_V", "solver_failures",
+    "end_reason", "error", "wall_time_s", "x0", "plan", "mcap",
+)
+#: Columns that differ between repeated campaigns (timing only).
+TIMING_COLUMNS = ("wall_time_s",)
+#: A ``/pdg/solver`` status counts as a solver failure when it matches this (case-insensitive):
+#: failed, infeasible, error, fallback, unbounded, diverged, iteration/time limit, not converged.
+FAILURE_STATUS = re.compile(
+    r"fail|infeas|error|fallback|unbounded|diverg|max.?iter|iteration.?limit|time.?limit|"
+    r"not.?converged|timeout", re.IGNORECASE)
+#: Topics not kept in memory for the metrics (Foxglove visualisation only).
+_NOT_RECORDED = ("/pdg/pose", "/pdg/scene")
+
+
+@dataclass(frozen=True)
+class Task:
+    """Run ``run`` of ``controller`` on ``plant`` at sweep point ``point``.
+
+    Attributes
+    ----------
+    point, controller, plant, run : the row key
+    scenario : resolved TOML of the sweep point's scenario
+    plan : path of the cached plan file
+    out_dir : campaign directory;  mcap : the run log's path relative to it
+    sweep : (key, TOML value) of every swept key at this point
+    """
+
+    point: int
+    controller: str
+    plant: str
+    run: int
+    scenario: str
+    plan: str
+    out_dir: str
+    mcap: str
+    sweep: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def key(self) -> tuple[int, str, str, int]:
+        return (self.point, self.controller, self.plant, self.run)
+
+
+def mcap_name(point: int, controller: str, plant: str, run: int) -> str:
+    """Relative path of a run's log: ``runs/p<point>/<controller>-<plant>-r<run>.mcap``."""
+    return f"runs/p{point:03d}/{controller}-{plant}-r{run:05d}.mcap"
+
+
+class _RecordingLogger(RunLogger):
+    """A :class:`RunLogger` that also keeps the messages it writes, as a :class:`RunLog`."""
+
+    def __init__(self, path: Path, metadata: dict[str, str], plan_nodes: dict[str, Any]):
+        super().__init__(path, metadata, plan_nodes=plan_nodes)
+        self.log = RunLog(path=str(path), metadata={"run": dict(metadata)}, complete=True)
+
+    def write(self, topic: str, t: float, message: dict[str, Any]) -> None:
+        super().write(topic, t, message)
+        if topic not in _NOT_RECORDED:
+            self.log.messages.setdefault(topic, []).append(message)
+
+
+_PLANS: dict[str, Plan] = {}
+
+
+def _plan(path: str) -> Plan:
+    """The plan at ``path``, loaded once per worker process."""
+    plan = _PLANS.get(path)
+    if plan is None:
+        plan = _PLANS[path] = load_plan(path)
+    return plan
+
+
+def _fmt(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, (float, np.floating)):
+        return format(float(value), ".10g")
+    return str(value)
+
+
+def metrics_row(metrics: dict[str, Any]) -> dict[str, str]:
+    """The metric columns of a row from :func:`pdgsim.metrics.run_metrics` output."""
+    fe = metrics["final_errors"]
+    td = metrics.get("touchdown") or {}
+    statuses = [m.get("status", "") for m in metrics.get("_solver", [])]
+    row: dict[str, Any] = {
+        "success": metrics["success"], "position_ok": fe["position_ok"],
+        "velocity_ok": fe["velocity_ok"], "attitude_ok": fe["attitude_ok"],
+        "omega_ok": fe["omega_ok"], "position_error_m": fe["position_error_m"],
+        "criterion_at": metrics["criterion_state"]["at"],
+        "criterion_t": metrics["criterion_state"]["t"],
+        "td_vertical_speed_mps": td.get("vertical_speed"),
+        "td_horizontal_speed_mps": td.get("horizontal_speed"),
+        "td_tilt_deg": td.get("tilt_deg"),
+        "upright": td.get("upright_after_settle", td.get("upright_at_end")) if td else None,
+        "fuel_kg": metrics["fuel_used_kg"], "max_V": metrics.get("max_V"),
+        "solver_failures": sum(1 for s in statuses if FAILURE_STATUS.search(str(s))),
+        "end_reason": metrics["end"].get("reason", ""),
+    }
+    for i, axis in enumerate("xyz"):
+        row[f"velocity_error_{axis}_mps"] = fe["velocity_error_mps"][i]
+        row[f"euler_{axis}_deg"] = fe["euler_deg"][i]
+        row[f"omega_{axis}_radps"] = fe["omega_radps"][i]
+    return {k: _fmt(v) for k, v in row.items()}
+
+
+def run_task(task: Task) -> dict[str, str]:
+    """Fly ``task``, write its MCAP, return its ``results.csv`` row (column → text).
+
+    A run that raises (a controller or plant error) is a failed row with the exception in the
+    ``error`` column; its log is closed and kept.
+    """
+    wall0 = time.perf_counter()
+    scenario = loads_scenario(task.scenario, f"campaign point {task.point}")
+    plan = _plan(task.plan)
+    out = Path(task.out_dir) / task.mcap
+    out.parent.mkdir(parents=True, exist_ok=True)
+    part = out.with_name(out.name + ".part")
+    row: dict[str, str] = {"run": str(task.run), "seed": str(scenario.seed),
+                           "controller": task.controller, "plant": task.plant,
+                           "point": str(task.point), **dict(task.sweep)}
+    x0 = draw_initial_state(scenario, plan, task.run)
+    meta = run_metadata(scenario, task.plant, task.controller, task.run, plan,
+                        plan_file=Path(task.plan).name, campaign_point=task.point,
+                        initial_state=json.dumps(x0.tolist()))
+    error = ""
+    metrics: dict[str, Any] | None = None
+    logger = _RecordingLogger(part, meta, {"t": plan.t, "x": plan.x, "u": plan.u})
+    try:
+        ctrl = make_controller(task.controller, plan, scenario)
+        dist_rng, plant_rng = run_rng(scenario.seed, task.run)
+        disturbance = disturbance_for(scenario, plan, dist_rng)
+        vehicle = make_plant(task.plant, scenario, disturbance=disturbance, rng=plant_rng)
+        simulate(scenario, plan, ctrl, vehicle, logger, x0=x0, disturbance=disturbance)
+    except Exception as exc:  # a failed run is a row, not the end of the campaign
+        error = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+        logger.event(0.0, "error", {"error": error, "traceback": traceback.format_exc()})
+    finally:
+        logger.close()
+    os.replace(part, out)
+    try:
+        log = logger.log
+        metrics = run_metrics(log)
+        metrics["_solver"] = log.topic("/pdg/solver")
+    except (ValueError, KeyError) as exc:
+        error = error or f"metrics: {exc}"
+    if metrics is not None:
+        row.update(metrics_row(metrics))
+    else:
+        row.update({"success": "false"})
+    row.update({"error": error, "wall_time_s": _fmt(time.perf_counter() - wall0),
+                "x0": json.dumps([float(format(v, ".10g")) for v in x0]),
+                "plan": Path(task.plan).name, "mcap": task.mcap})
+    return row
+
+
+__all__ = ["HEAD_COLUMNS", "METRIC_COLUMNS", "TIMING_COLUMNS", "Task", "mcap_name",
+           "metrics_row", "run_task"]
