@@ -1,5 +1,9 @@
 """``pdgsim report RUN.mcap [--json] [--plots DIR]``: metrics and thesis-style figures of a run.
 
+``pdgsim report DIR`` on a campaign directory prints its summary instead (the success table with
+Wilson intervals and Table 4.3, :mod:`pdgsim.studies.campaign.summary`), rewrites
+``summary.md`` / ``summary.json`` and the figures (into ``--plots DIR`` if given).
+
 Reads finished logs and logs whose writer was killed (everything flushed before it died). Prints
 a summary, or with ``--json`` one JSON document (``success`` is the thesis §4.5 criterion on the
 state at the end of the flight, given as ``criterion_state``). Exit 0 when the report was made,
@@ -16,7 +20,8 @@ from pdgsim.errors import BadInput
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run_log", metavar="RUN.mcap", help="run log written by `pdgsim run`")
+    parser.add_argument("run_log", metavar="RUN.mcap",
+                        help="run log written by `pdgsim run`, or a campaign directory")
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
     parser.add_argument("--plots", metavar="DIR", help="write thesis-style PNG figures into DIR")
 
@@ -30,6 +35,12 @@ def _fmt(v: object) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    if Path(args.run_log).is_dir():
+        from pdgsim.studies.campaign.summary import report_campaign
+
+        return report_campaign(args.run_log, as_json=args.json, plots=args.plots)
     from pdgsim.files.runlog import read_run
     from pdgsim.metrics import run_metrics
 

@@ -265,6 +265,9 @@ def run_campaign(spec: CampaignSpec) -> Outcome:
     header = columns(prep.sweep_keys)
     _, old_rows = read_rows(out / RESULTS) if spec.resume else ([], [])
     done = done_rows(out, old_rows)
+    if spec.resume:  # logs of runs killed in flight: those runs are flown again
+        for part in (out / "runs").rglob("*.mcap.part"):
+            part.unlink(missing_ok=True)
     done_keys = {row_key(r) for r in done}
     todo = [t for t in tasks if t.key not in done_keys]
     manifest = dict(prep.manifest, plans=sorted({p.name for p in prep.plan_paths}))

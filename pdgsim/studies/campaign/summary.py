@@ -193,5 +193,21 @@ def write_summary(out_dir: str | Path, figures: bool = True,
     return summary
 
 
-__all__ = ["THESIS_TABLE_4_3", "load_campaign", "margins", "markdown", "summarize",
-           "wilson_interval", "write_summary"]
+def report_campaign(out_dir: str | Path, as_json: bool = False,
+                    plots: str | Path | None = None) -> int:
+    """``pdgsim report DIR``: rewrite the summary of a campaign directory and print it."""
+    try:
+        summary = write_summary(out_dir, figures=True, plots_dir=plots)
+    except OSError as exc:
+        raise BadInput(f"{out_dir}: cannot write the summary ({exc.strerror or exc})") from None
+    if as_json:
+        print(json.dumps(summary, indent=1, allow_nan=False))
+    else:
+        print(markdown(summary, f"Campaign summary: {Path(out_dir).name}"), end="")
+        for path in summary.get("figures", []):
+            print(f"figure: {path}")
+    return 0
+
+
+__all__ = ["THESIS_TABLE_4_3", "load_campaign", "margins", "markdown", "report_campaign",
+           "summarize", "wilson_interval", "write_summary"]
