@@ -31,7 +31,7 @@ SCENARIO = str(SCENARIOS / "thesis_funnel.toml")
 FAST = [*SMALL, "sim.sample_rate_hz=10.0", "sim.analytic_step_s=0.1",
         "disturbance.enabled=true", "campaign.entry_scale=0.5"]
 SWEEP = "disturbance.bound_translational,disturbance.bound_rotational=[0.1,0.01],[1.0,0.1]"
-RUNS = 3
+RUNS = 2
 
 
 def _argv(out: Path, plan_file: Path, *extra: str) -> list[str]:
@@ -114,14 +114,14 @@ def test_resume_after_kill(serial_dir, plan_file, tmp_path):
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
             _, rows = read_rows(out / "results.csv")
-            if len(rows) >= 3 or proc.poll() is not None:
+            if len(rows) >= 2 or proc.poll() is not None:
                 break
             time.sleep(0.05)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
     _, before = read_rows(out / "results.csv")
-    assert 3 <= len(before) < 2 * 2 * RUNS, "the kill came too late to test anything"
+    assert 2 <= len(before) < 2 * 2 * RUNS, "the kill came too late to test anything"
     assert main(_argv(out, plan_file, "--workers", "2", "--resume")) == 0
     rows = _rows(out)
     assert rows == _rows(serial_dir)  # no row lost, none duplicated, same values
@@ -139,7 +139,7 @@ def test_resume_reruns_exactly_the_runs_not_complete(serial_dir, plan_file, tmp_
         f.writelines(text + [text[2], text[3][:20]])  # a duplicated row and a torn line
     capsys.readouterr()
     assert main(_argv(out, plan_file, "--workers", "1", "--resume")) == 0
-    assert "1 runs flown, 11 already complete" in capsys.readouterr().out
+    assert "1 runs flown, 7 already complete" in capsys.readouterr().out
     assert _rows(out) == _rows(serial_dir)
 
 

@@ -52,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from pdgsim.studies.campaign.engine import CampaignSpec, run_campaign
-    from pdgsim.studies.campaign.summary import markdown, summarize, load_campaign
+    from pdgsim.studies.campaign.summary import load_campaign, markdown, summarize
 
     spec = CampaignSpec(
         scenario=args.scenario, controllers=_list(args.controllers), plants=_list(args.plants),

@@ -60,7 +60,7 @@ def campaign_settings(scenario: Scenario) -> CampaignSettings:
 
 
 def initial_rng(seed: int, run_index: int) -> np.random.Generator:
-    """The generator of run ``run_index``'s initial state: ``default_rng([seed, i]).spawn(2)[1]``."""
+    """Generator of run ``run_index``'s initial state: ``default_rng([seed, i]).spawn(2)[1]``."""
     return np.random.default_rng([seed, run_index]).spawn(2)[1]
 
 

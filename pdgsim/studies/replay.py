@@ -205,8 +205,8 @@ def comparison_figure(cmp: Comparison, out_dir: str | Path) -> Path:
 def format_comparison(summary: dict[str, Any]) -> str:
     """Lines for the terminal."""
     lines = [f"A = {summary['a']}", f"B = {summary['b']}",
-             f"common span t = {summary['t_start']:.3f} .. {summary['t_end']:.3f} s "
-             f"({summary['samples']} samples)"]
+             (f"common span t = {summary['t_start']:.3f} .. {summary['t_end']:.3f} s "
+              f"({summary['samples']} samples)")]
     for name, g in summary["groups"].items():
         lines.append(f"  |Δ{name}|: max {g['max']:.4g} {g['unit']} at t = {g['t_max']:.2f} s, "
                      f"final {g['final']:.4g} {g['unit']}")

@@ -31,14 +31,20 @@ from pathlib import Path
 from typing import Any
 
 from pdgsim.controllers import CONTROLLER_NAMES, CONTROLLERS, make_controller
-from pdgsim.errors import BadInput
+from pdgsim.errors import BadInput, JobFailed
 from pdgsim.files.planfile import load_plan
 from pdgsim.files.scenario import Scenario, load_scenario, to_toml
 from pdgsim.simulation.plants import PLANTS
 from pdgsim.studies.campaign import plans as plan_cache
 from pdgsim.studies.campaign.executors import EXECUTORS, execute
-from pdgsim.studies.campaign.results import (ResultsWriter, columns, done_rows, read_rows,
-                                             row_key, write_sorted)
+from pdgsim.studies.campaign.results import (
+    ResultsWriter,
+    columns,
+    done_rows,
+    read_rows,
+    row_key,
+    write_sorted,
+)
 from pdgsim.studies.campaign.sweep import Sweep, grid, overrides, parse_sweep, toml_value
 from pdgsim.studies.campaign.tasks import Task, mcap_name
 from pdgsim.studies.initial_states import campaign_settings, draw_initial_state
@@ -286,6 +292,12 @@ def run_campaign(spec: CampaignSpec) -> Outcome:
             successes += row["success"] == "true"
             bar.update(1)
             bar.set_postfix_str(f"{successes} landed")
+    except (BadInput, KeyboardInterrupt):
+        raise
+    except Exception as exc:  # a dead worker or cluster: keep what is done
+        raise JobFailed(f"the {spec.executor} executor failed after {ran} runs "
+                        f"({type(exc).__name__}: {exc}); the rows so far are in "
+                        f"{out / RESULTS}, --resume continues") from exc
     finally:
         bar.close()
         writer.close()

@@ -178,10 +178,10 @@ def v_figures(out_dir: Path, rows, manifest, out: Path, plt) -> list[Path]:
         for ax, plant in zip(axes[0], plants):
             rs = sorted(by[(ctrl, plant)], key=lambda r: int(r["run"]))[:_MAX_V_RUNS]
             for r in rs:
-                try:
-                    log = read_run(out_dir / r["mcap"])
-                except Exception:  # noqa: BLE001 - a figure skips an unreadable log
+                path = out_dir / r["mcap"]
+                if not path.exists():
                     continue
+                log = read_run(path)
                 t, v = log.series("/pdg/funnel", "V")
                 color = "tab:green" if r["success"] == "true" else "tab:red"
                 ax.plot(t, v, color=color, lw=0.8, alpha=0.7)

@@ -117,8 +117,7 @@ class ResultsWriter:
         tmp = self.path.with_name(self.path.name + ".tmp")
         with open(tmp, "w", newline="") as f:
             f.write(_line(self.header, {c: c for c in self.header}))
-            for row in rows:
-                f.write(_line(self.header, row))
+            f.writelines(_line(self.header, row) for row in rows)
         tmp.replace(self.path)
         self._file = open(self.path, "a", newline="")  # noqa: SIM115 - closed in close()
 
@@ -148,8 +147,7 @@ def write_sorted(path: str | Path, header: list[str], rows: list[dict[str, str]]
     tmp = Path(path).with_name(Path(path).name + ".tmp")
     with open(tmp, "w", newline="") as f:
         f.write(_line(header, {c: c for c in header}))
-        for row in rows:
-            f.write(_line(header, row))
+        f.writelines(_line(header, row) for row in rows)
     tmp.replace(path)
 
 

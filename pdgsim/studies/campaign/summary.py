@@ -129,10 +129,10 @@ def margins(manifest: dict[str, Any], groups: list[dict[str, Any]]) -> list[dict
     for ctrl, plant in pairs:
         best = None
         for g in groups:
-            if (g["controller"], g["plant"]) == (ctrl, plant) and g["rate"] is not None \
-                    and g["rate"] >= MARGIN_RATE:
-                if best is None or g["point"] > best["point"]:
-                    best = g
+            ok = ((g["controller"], g["plant"]) == (ctrl, plant)
+                  and (g["rate"] or 0.0) >= MARGIN_RATE)
+            if ok and (best is None or g["point"] > best["point"]):
+                best = g
         out.append({"controller": ctrl, "plant": plant, "keys": sweeps[0]["keys"],
                     "largest_step_95": best["sweep"] if best else None,
                     "point": best["point"] if best else None})
@@ -146,11 +146,12 @@ def _pct(x: float) -> str:
 def markdown(summary: dict[str, Any], title: str = "Campaign summary") -> str:
     """``summary.md``: the success table, per-criterion failures and margins."""
     lines = [f"# {title}", "",
-             "Success: thesis §4.5 criterion (|r − r_goal| ≤ 4 m, |v_i − v_goal,i| ≤ 1 m/s, "
-             "|Θ_i| ≤ 2°, |ω_i| ≤ 0.02 rad/s) at the end of the flight. 95 % Wilson intervals. "
-             f"Thesis Table 4.3: successes of {THESIS_RUNS} disturbed runs on the analytic model.",
-             "", "| point | sweep | controller | plant | success | rate % | Wilson 95 % | "
-             "Table 4.3 | fail r | fail v | fail Θ | fail ω | median |dr| m | errors |",
+             ("Success: thesis §4.5 criterion (|r − r_goal| ≤ 4 m, |v_i − v_goal,i| ≤ 1 m/s, "
+              "|Θ_i| ≤ 2°, |ω_i| ≤ 0.02 rad/s) at the end of the flight. 95 % Wilson intervals. "
+              f"Thesis Table 4.3: successes of {THESIS_RUNS} disturbed runs on the analytic "
+              "model. fail r/v/Θ/ω: runs that missed that criterion."),
+             "", ("| point | sweep | controller | plant | success | rate % | Wilson 95 % | "
+                  "Table 4.3 | fail r | fail v | fail Θ | fail ω | median miss (m) | errors |"),
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for g in summary["groups"]:
         sweep = ", ".join(f"{k}={v}" for k, v in g["sweep"].items()) or "-"

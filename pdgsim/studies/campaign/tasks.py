@@ -180,7 +180,7 @@ def run_task(task: Task) -> dict[str, str]:
         disturbance = disturbance_for(scenario, plan, dist_rng)
         vehicle = make_plant(task.plant, scenario, disturbance=disturbance, rng=plant_rng)
         simulate(scenario, plan, ctrl, vehicle, logger, x0=x0, disturbance=disturbance)
-    except Exception as exc:  # a failed run is a row, not the end of the campaign
+    except Exception as exc:  # noqa: BLE001 - a failed run is a row, not the end of the campaign
         error = f"{type(exc).__name__}: {exc}".replace("\n", " ")
         logger.event(0.0, "error", {"error": error, "traceback": traceback.format_exc()})
     finally:
