@@ -180,7 +180,7 @@ def _check_out_dir(spec: CampaignSpec, manifest: dict[str, Any]) -> None:
     if not out.parent.is_dir():
         raise BadInput(f"--out: {out}: directory {out.parent} does not exist")
     results = out / RESULTS
-    if results.exists() and not spec.resume:
+    if results.exists() and not spec.resume and read_rows(results)[1]:
         raise BadInput(f"--out: {out}: holds a campaign already ({RESULTS}); pass --resume to "
                        "continue it or choose another directory")
     old = out / MANIFEST
