@@ -338,3 +338,26 @@ def test_box_draw_stays_in_its_box():
     assert np.all(np.abs(d[:, 1]) <= 5.0) and np.abs(d[:, 1]).max() > 4.0
     assert np.all(d[:, 2] == 0.0) and np.all(np.abs(d[:, 3]) <= 2.0)
     assert np.all(np.abs(d[:, 7:9]) <= np.radians(1.0)) and np.all(d[:, 4:7] == 0.0)
+
+
+def test_planning_sweep_plans_each_point_once_and_resume_reuses_the_cache(tmp_path, capsys):
+    out = tmp_path / "nodes"
+    argv = ["campaign", SCENARIO, "--controllers", "open-loop", "--plants", "analytic",
+            "--runs", "1", "--out", str(out), "--no-figures", "--quiet",
+            "--sweep", "planner.nodes=5,6", "--sweep", "wind.velocity=[0.0,0.0,0.0],[3.0,0.0,0.0]",
+            "--set", "planner.substeps=16", "--set", "campaign.funnel=false",
+            "--set", "campaign.initial=\"scenario\"", "--set", "sim.sample_rate_hz=10.0",
+            "--set", "sim.analytic_step_s=0.1"]
+    assert main(argv) == 0
+    plans = sorted(out.glob("plan-*.npz"))
+    assert len(plans) == 2  # one per planner.nodes value, shared by the wind values
+    rows = _rows(out)
+    assert len(rows) == 4 and {r["plan"] for r in rows} == {p.name for p in plans}
+    for r in rows:  # the row's plan is the one of its node count
+        assert (r["planner.nodes"] == "5") == (r["plan"] == rows[0]["plan"])
+    capsys.readouterr()
+    (out / rows[3]["mcap"]).unlink()
+    stamps = [p.stat().st_mtime_ns for p in plans]
+    assert main([*argv, "--resume"]) == 0
+    assert "1 runs flown, 3 already complete" in capsys.readouterr().out
+    assert [p.stat().st_mtime_ns for p in plans] == stamps  # the cached plans were reused
