@@ -38,6 +38,7 @@ from pdgsim.controllers.settings import ControlSettings
 from pdgsim.errors import BadInput
 from pdgsim.simulation.plant_settings import PLANT_RANGES, PlantSettings
 from pdgsim.simulation.wind import WIND_RANGES, WindSettings
+from pdgsim.studies.campaign.settings import CAMPAIGN_RANGES, CampaignSettings
 
 Vec3 = tuple[float, float, float]
 
@@ -121,6 +122,7 @@ SECTIONS: dict[str, type] = {
     "control": ControlSettings,
     "mpc": MPCSettings,
     "recompute": RecomputeSettings,
+    "campaign": CampaignSettings,
 }
 
 #: key → (lower, upper, strict-lower): range checks applied after type checks.
@@ -164,6 +166,7 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     **FUNNEL_RANGES,
     **MPC_RANGES,
     **RECOMPUTE_RANGES,
+    **CAMPAIGN_RANGES,
 }
 _POSITIVE_VECTORS = ("vehicle.inertia",)
 
