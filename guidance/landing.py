@@ -110,7 +110,9 @@ class LandingProblem:
         The limits the subproblem imposes (:func:`planning_constraints`: the true limits less
         the planner margins); ``None`` means ``constraints``.
     guess : Trajectory or None
-        Warm start: when set, :meth:`initial_guess` returns it (s included).
+        Warm start: when set, :meth:`initial_guess` returns it instead of the straight line
+        (e.g. the tail of the current reference from node i on, with ``nodes`` = N − i, for a
+        re-plan from a state on it). It must have ``nodes`` nodes; its s is the tail's duration.
     """
 
     params: ModelParams
@@ -150,9 +152,11 @@ class LandingProblem:
         States are interpolated linearly between x0 and xf, nodes equally spaced; the final mass
         is the initial mass less the propellant of a hover for ``tf_guess``; thrust is vertical
         in the body frame with the magnitude a constant acceleration from v0 to vf needs, clipped
-        to [F_min, F_max]; τ = 0. A warm start :attr:`guess` is returned as it is.
+        to [F_min, F_max]; τ = 0. A warm start (:attr:`guess`) is returned as it is.
         """
         if self.guess is not None:
+            if self.guess.x.shape[0] != self.nodes:
+                raise ValueError(f"guess has {self.guess.x.shape[0]} nodes, the problem {self.nodes}")
             return self.guess
         n, c, p = self.nodes, self.constraints, self.params
         lam = np.linspace(0.0, 1.0, n)[:, None]
@@ -166,6 +170,28 @@ class LandingProblem:
         u = np.zeros((n, NU))
         u[:, _FZ] = thrust
         return Trajectory(x=x, u=u, s=self.tf_guess)
+
+    def nonconvex_violation(self, traj: Trajectory) -> float:
+        """Σ over nodes of the exact violation of the constraints :meth:`convexify` linearises
+        without a conservative bound, in scaled units: tilt (3.12) (in units of cos, interior
+        nodes) and the gimbal rate (3.17) (its bilinear s F_z, over F_max, both interval ends).
+
+        SCvx adds it to the penalised nonlinear cost of its ratio test (the thrust lower bound
+        (3.15) is linearised conservatively, a convex iterate never violates it).
+        """
+        c, n = self.planned_constraints, self.nodes
+        total = 0.0
+        if c.tilt_max_deg is not None:
+            x = traj.x[1:-1]
+            tilt = np.cos(x[:, _PHI]) * np.cos(x[:, _THETA])
+            total += float(np.sum(np.maximum(0.0, math.cos(math.radians(c.tilt_max_deg)) - tilt)))
+        if c.gimbal_rate_max_deg is not None:
+            f = traj.u[:, :3]
+            dxy = np.linalg.norm(np.diff(f[:, :2], axis=0), axis=1)
+            gr = math.radians(c.gimbal_rate_max_deg) * traj.s / (n - 1)
+            for fz in (f[:-1, _FZ], f[1:, _FZ]):
+                total += float(np.sum(np.maximum(0.0, dxy - gr * fz))) / self.scaling.Pu[_FZ]
+        return total
 
     # ------------------------------------------------------------------ convexification
     def convexify(self, program: ConicProgram, var: Variables, ref: Trajectory) -> None:
@@ -408,6 +434,29 @@ def landing_problem(
         planned=planning_constraints(constraints, speed_margin, throttle_rate_margin,
                                      gimbal_rate_margin),
     )
+
+
+def tail_problem(problem: LandingProblem, reference: Trajectory, i: int,
+                 x0: np.ndarray | None = None) -> LandingProblem:
+    """The re-plan from node i of a reference, warm-started with the reference's tail.
+
+    Same vehicle, limits, target and scaling P_x, P_u; N − i nodes; x0 the reference's state at
+    node i (or ``x0``, a measured state near it); :attr:`LandingProblem.guess` the nodes
+    i..N-1 of the reference with s = the tail's duration, which also scales s (3.33). By the
+    principle of optimality the tail is (nearly) optimal for the re-plan from x̄_i, so SCvx
+    starts at its answer: what recomputation needs.
+    """
+    n = reference.x.shape[0]
+    if not 0 <= i <= n - 3:
+        raise ValueError(f"tail from node {i} of {n}: at least 3 nodes must remain")
+    s_tail = reference.s * (n - 1 - i) / (n - 1)
+    start = reference.x[i] if x0 is None else np.asarray(x0, dtype=float)
+    gx = reference.x[i:].copy()
+    gx[0] = start
+    guess = Trajectory(x=gx, u=reference.u[i:].copy(), s=s_tail)
+    return dataclasses.replace(problem, x0=start.copy(), nodes=n - i, guess=guess,
+                               tf_guess=s_tail,
+                               scaling=dataclasses.replace(problem.scaling, ps=s_tail))
 
 
 def constraint_violations(problem: LandingProblem, traj: Trajectory) -> dict[str, float]:

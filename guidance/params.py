@@ -165,7 +165,7 @@ class PlannerSettings:
     """
 
     nodes: int = 30
-    max_iterations: int = 30
+    max_iterations: int = 60
     tolerance: float = 1e-3
     virtual_control_weight: float = 1.0e3
     trust_region_weight: float = 10.0

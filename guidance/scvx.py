@@ -13,25 +13,70 @@ in scaled variables. Everything that is SCvx itself lives here:
 * solve step: one SOCP per iteration, assembled as sparse conic data and solved by Clarabel;
 * stopping rule (3.36), together with a small virtual-control norm.
 
-Adaptation (beyond the thesis' fixed initial weights; it makes convergence fast and robust):
+Acceptance and trust region: a fast path, watched, then the ratio test of SCvx
+(Mao, Szmuk and Açıkmeşe). Every iterate is judged on the **penalised nonlinear cost**
 
-* trust region, from the linearisation error e = max |P_x⁻¹ defect(new) + ν̂| — the part of
-  the nonlinear defect of the new iterate that the linear model did not predict. Since the step
-  scales like 1/w_tr and e like the step squared, w_tr ← w_tr √(e / e_target) (growing by at
-  most ``tr_weight_factor`` and shrinking by at most ``tr_weight_shrink`` per iteration, and
-  not at all while e_target ≤ e ≤ e_high);
-  iterates with e > ``defect_reject`` are rejected.
-* closing: once an iterate is dynamically consistent (defects below e_target, ν̂ negligible)
-  and improves the cost by less than ``cost_stall`` with a negligible trust region
-  (w_tr ≤ ``tr_weight_free``), further iterations cannot pay: w_tr is then multiplied by
-  ``tr_weight_stall`` at every iteration, the steps shrink and (3.36) ends the loop. This also
-  damps the 2-cycles a nearly free trust region can fall into along flat directions.
-* w_ν may grow by ``vc_weight_growth`` after iterations that still need virtual control (1 by
-  default: the thesis' fixed w_ν), and a numerically failed subproblem is retried once with
-  w_tr × ``tr_weight_retry``.
-* the trust-region term of s is counted N times (s is part of every z_k in (3.32)).
+    J(z) = cost(z) + λ (Σ_k ||P_x⁻¹ (x(τ_{k+1}; z) - x_{k+1})||_1 + Σ_k viol_k(z)),
 
-Speed (the thesis case in ~0.15 s, ``tools/bench_planner.py``):
+the ℓ1 penalty of (3.31) on the defects of the *nonlinear* FOH propagation of z, plus the exact
+violation of the constraints the problem linearises non-conservatively (the landing problem's
+tilt (3.12) and gimbal rate (3.17): ``problem.nonconvex_violation``). Its model is the convex
+subproblem's L(z) = cost(z) + λ Σ ||ν̂_k||_1 (the linearised dynamics of (3.30) leave the
+defect ν̂; the linearised constraints are imposed), and the ratio
+
+    ρ = (J(z̄) - J(z*)) / (J(z̄) - L(z*))      (actual / predicted reduction)
+
+of the subproblem's solution z* about the reference z̄. λ starts at ``merit_weight`` and never
+decreases: a step that buys feasibility with cost raises it until the predicted reduction
+credits at least (1 - σ) of λ × the feasibility gain (the usual penalty-parameter rule of
+ℓ1-merit trust-region methods), capped at ``vc_weight_max``.
+
+1. **Fast path** (the linearisation-error rule, which converges the thesis case in 10 and most
+   landings in 7-13 iterations): with e = max |P_x⁻¹ defect(z*) + ν̂| the part of the new
+   defect the linear model did not predict, w_tr ← w_tr √(e / e_target) (step ∝ 1/w_tr and
+   e ∝ step²; at most ×``tr_weight_factor`` / ÷``tr_weight_shrink`` per iteration, unchanged
+   while e_target ≤ e ≤ e_high); z* is rejected if e > ``defect_reject``. The fast path may
+   accept steps with ρ < 0 (non-monotone: they often lead to a better optimum).
+2. **Watchdog** (ends the fast path): if J has not reached a new best for ``watchdog``
+   consecutive iterations, or the steps cycle (``cycle_window`` steps in a row within a factor 2
+   of each other, none shrinking), the loop returns to the best iterate of the fast path, with
+   w_tr ≥ α × its weight then, and continues in the strict phase.
+3. **Strict phase** (the ratio test, thresholds ρ0 < ρ1 < ρ2 = ``rho0, rho1, rho2``,
+   α = ``tr_shrink``, β = ``tr_grow``):
+
+   * ρ < ρ0 (or e > ``defect_reject``): reject z*, w_tr ← w_tr × max(α, e-rule) (shrink);
+   * ρ0 ≤ ρ < ρ1: accept, shrink the region the same way;
+   * ρ1 ≤ ρ < ρ2: accept, w_tr by the e-rule but growing the region by at most √β;
+   * ρ ≥ ρ2: accept, w_tr by the e-rule, growing by at most β.
+
+   J(z̄) decreases monotonically (at fixed λ) at every accepted step, rejected steps shrink the
+   region, and near a non-stationary point ρ → 1 as the region shrinks: the convergence
+   argument of SCvx (to a stationary point of the penalised problem; with an exact λ, a local
+   optimum of the landing) holds for the strict phase, which the watchdog reaches after finitely
+   many fast iterations. ``adaptation="ratio"`` runs the ratio test alone (region ×α / ×1 / ÷β)
+   from the first iteration; ``adaptation="defect"`` the fast path alone (the former planner).
+4. **Closing** (both phases): once an accepted iterate is dynamically consistent (defects
+   below e_target, ν̂ negligible) and improves the cost by less than ``cost_stall`` with a
+   negligible trust region (w_tr ≤ ``tr_weight_free``), w_tr is multiplied by
+   ``tr_weight_stall`` at every iteration, so the steps shrink and (3.36) ends the loop. A warm
+   start (a problem with a ``guess``, e.g. the tail of a converged reference) closes from the
+   first iteration (``warm_close``).
+5. **Stop** on (3.36), max_k ||x̂_k - x̄̂_k||_2 < δx_tol, with Σ ||ν̂_k||_1 < ``vc_tolerance`` and
+   the reference's nonlinear defects below ``defect_tolerance`` (scaled, max norm): the returned
+   z* then differs from a dynamically consistent reference by less than δx_tol and satisfies
+   its linearised dynamics without virtual control. Also when a step is rejected with w_tr
+   already at ``tr_weight_max``: the reference is then stationary for the ratio test and is
+   returned if it is consistent (status ``"trust region collapsed"`` otherwise).
+
+Also: w_ν may grow by ``vc_weight_growth`` after iterations that still need virtual control (1
+by default: the thesis' fixed w_ν); a numerically failed subproblem is retried once with
+w_tr × ``tr_weight_retry``; the trust-region term of s is counted N times (s is part of every
+z_k in (3.32)).
+
+Measured (``tools/scvx_sweep.py``; numbers in the closing note of issue 10): on the seeded
+widened families the strict phase converges the landings the fast path alone cycled on.
+
+Speed (``tools/bench_planner.py``):
 
 * virtual control on demand: each subproblem is first solved without ν (the KKT system
   shrinks from ~3550 to ~2050 rows and columns); ν and its penalty are added only after an
@@ -159,9 +204,26 @@ class SCvxSettings:
         Bounds of w_tr and the largest factors by which it grows / shrinks in one iteration
         (a fast shrink, 100: while the trust region binds far below the linearisation-error
         target the steps are needlessly short; a too long step is caught by ``defect_reject``).
-    adaptation : {"defect", "ratio", "none"}
-        Trust-region rule: linearisation error (default, module docstring), the classical
-        ratio test with thresholds ``rho_reject``, ``rho_low``, ``rho_high``, or fixed w_tr.
+    adaptation : {"scvx", "ratio", "defect", "none"}
+        Acceptance / trust-region rule (module docstring): the fast path watched and followed by
+        the ratio test (default), the ratio test alone, the fast path alone, or fixed w_tr.
+    rho0, rho1, rho2 : float
+        Thresholds of the ratio test ρ0 < ρ1 < ρ2 (reject / shrink / keep / grow).
+    tr_shrink, tr_grow : float
+        α and β: w_tr × α shrinks the region, w_tr / β grows it.
+    merit_weight : float
+        Initial λ of the penalised nonlinear cost J of the ratio test (scaled units).
+    merit_sigma : float
+        σ of the λ update (the predicted reduction credits ≥ (1 - σ) λ × feasibility gain).
+    predicted_floor : float
+        A predicted reduction below this is round-off: ρ is then 1 if J did not rise.
+    defect_tolerance : float
+        Largest nonlinear defect (scaled, max norm) of the reference at the stop.
+    cycle_window, watchdog : int
+        Steps in a row within a factor 2 that are a cycle; iterations without a new best J
+        after which the fast path ends (module docstring).
+    warm_close : bool
+        Close out from the first iteration when the problem has a ``guess`` (warm start).
     defect_reject, defect_target, defect_high : float
         Linearisation-error levels (scaled state units) of the "defect" rule.
     cost_stall, tr_weight_free, tr_weight_stall : float
@@ -183,7 +245,7 @@ class SCvxSettings:
         trajectory has full solver accuracy.
     """
 
-    max_iterations: int = 30
+    max_iterations: int = 60
     tolerance: float = 1e-3
     vc_tolerance: float = 1e-5
     vc_weight: float = 1.0e3
@@ -195,10 +257,19 @@ class SCvxSettings:
     tr_weight_max: float = 1e3
     tr_weight_factor: float = 10.0
     tr_weight_shrink: float = 100.0
-    rho_reject: float = 0.0
-    rho_low: float = 0.25
-    rho_high: float = 0.7
-    adaptation: str = "defect"
+    adaptation: str = "scvx"
+    rho0: float = 0.0
+    rho1: float = 0.25
+    rho2: float = 0.7
+    tr_shrink: float = 4.0
+    tr_grow: float = 4.0
+    merit_sigma: float = 0.5
+    predicted_floor: float = 1e-9
+    merit_weight: float = 10.0
+    defect_tolerance: float = 1e-4
+    cycle_window: int = 10
+    watchdog: int = 20
+    warm_close: bool = True
     defect_reject: float = 3e-1
     defect_target: float = 3e-2
     defect_high: float = 1e-1
@@ -226,13 +297,15 @@ class IterationRecord:
     solver_status: str
     solver_iterations: int
     solver_time_s: float
+    merit_weight: float = float("nan")  # w_ν, the weight of the penalised cost of the ratio test
+    strict: bool = False  # in the strict (ratio-tested) phase
 
 
 @dataclass(frozen=True)
 class SCvxResult:
     """Outcome of :func:`scvx`.
 
-    ``status`` is ``"converged"``, ``"iteration limit"`` or
+    ``status`` is ``"converged"``, ``"iteration limit"``, ``"trust region collapsed"`` or
     ``"subproblem <Clarabel status>"`` (e.g. ``"subproblem PrimalInfeasible"``).
     """
 
@@ -347,9 +420,8 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
     ``vc_tolerance``.
 
     The trust-region weight and the closing rule are adapted as described in the module
-    docstring; the ratio ρ of the actual to the predicted decrease of the penalised cost
-    J = cost + w_ν Σ ||P_x⁻¹ defect||_1 is recorded for diagnostics (``adaptation="ratio"``
-    uses it instead: the classical SCvx ratio test).
+    docstring: a fast path watched by the penalised nonlinear cost J, then the ratio test
+    ρ = actual / predicted reduction of J (recorded for every iteration in the history).
 
     Parameters
     ----------
@@ -395,13 +467,28 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
         timing["discretize"] += time.perf_counter() - t0
         return disc, disc.defect(traj.x) / sc.Px
 
+    violation = getattr(problem, "nonconvex_violation", None)
+
+    def nonconvex(traj: Trajectory) -> float:
+        return float(violation(traj)) if violation is not None else 0.0
+
     ref = problem.initial_guess()
     disc, defect = propagate(ref)
-    defect_l1, defect_max = float(np.sum(np.abs(defect))), float(np.max(np.abs(defect)))
+    defect_max = float(np.max(np.abs(defect)))
+    d_ref = float(np.sum(np.abs(defect))) + nonconvex(ref)  # infeasibility of the reference
+    cost_ref = problem.cost(ref)
     w_vc, w_tr = cfg.vc_weight, cfg.tr_weight
+    lam = min(cfg.merit_weight, cfg.vc_weight_max)  # λ, weight of the penalised cost
     history: list[IterationRecord] = []
+    recent_steps: list[float] = []
     status, converged, it = "iteration limit", False, 0
-    closing = False
+    # a warm start (a problem's `guess`, e.g. the tail of a converged reference) is closed out
+    # from the first iteration: the answer stays at the tail, adapted to the new initial state
+    closing = cfg.warm_close and getattr(problem, "guess", None) is not None
+    # fast path ("watchdog" phase) until it stops paying; then the strict ratio test
+    strict = cfg.adaptation == "ratio" or cfg.watchdog <= 0
+    best = None  # (merit, state) of the best accepted iterate of the fast path
+    since_best = 0
     for it in range(1, cfg.max_iterations + 1):
         tight = closing or loose is None
         sol, var = solve(w_tr, tight)
@@ -409,7 +496,8 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
             w_tr *= cfg.tr_weight_retry
             tight = True  # a numerical failure is retried at full accuracy, stiffer
             sol, var = solve(w_tr, tight)
-        if sol.ok and not tight and _meets_stopping_rule(sol, var, ref, sc, cfg):
+        if (sol.ok and not tight and defect_max < cfg.defect_tolerance
+                and _meets_stopping_rule(sol, var, ref, sc, cfg)):
             tight = True
             sol, var = solve(w_tr, tight)  # the final solution at full accuracy
         if not sol.ok:
@@ -424,53 +512,93 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
         nu_hat = z[var.nu] if var.nu is not None else np.zeros_like(defect)
         vc = float(np.sum(np.abs(nu_hat)))
         cost_new = problem.cost(new)
-        if step < cfg.tolerance and vc < cfg.vc_tolerance:
+        if step < cfg.tolerance and vc < cfg.vc_tolerance and defect_max < cfg.defect_tolerance:
             history.append(IterationRecord(step, vc, defect_max, np.nan, cost_new, 1.0, w_tr, True,
-                                           sol.status, sol.iterations, sol.solve_time_s))
+                                           sol.status, sol.iterations, sol.solve_time_s, lam,
+                                           strict))
             ref, converged, status = new, True, "converged"
             break
         disc_new, defect_new = propagate(new)
-        l1_new, max_new = float(np.sum(np.abs(defect_new))), float(np.max(np.abs(defect_new)))
+        max_new = float(np.max(np.abs(defect_new)))
+        d_new = float(np.sum(np.abs(defect_new))) + nonconvex(new)
         # linearisation error: the defect the linear model did not predict (it predicted -ν̂)
         lin_err = float(np.max(np.abs(defect_new + nu_hat)))
-        j_ref = problem.cost(ref) + w_vc * defect_l1
-        predicted = j_ref - (cost_new + w_vc * vc)
-        actual = j_ref - (cost_new + w_vc * l1_new)
-        rho = actual / predicted if predicted > 1e-12 * max(1.0, abs(j_ref)) else 1.0
-        if cfg.adaptation == "ratio":
-            accepted = rho >= cfg.rho_reject
-            if rho < cfg.rho_low:
-                w_tr_next = w_tr * cfg.tr_weight_factor
-            elif rho > cfg.rho_high:
-                w_tr_next = w_tr / cfg.tr_weight_factor
+        # ratio test on the penalised nonlinear cost J = cost + w_ν (||defects||_1 + violations)
+        if d_ref - vc > 1e-12 and cost_new > cost_ref:
+            # the step buys feasibility with cost: w_ν at least so large that the predicted
+            # decrease rewards it (a (1 - σ) share of w_ν × the feasibility gain); never falls
+            need = (cost_new - cost_ref) / ((1.0 - cfg.merit_sigma) * (d_ref - vc))
+            lam = min(max(lam, need), cfg.vc_weight_max)
+        predicted = cost_ref - cost_new + lam * (d_ref - vc)
+        actual = cost_ref - cost_new + lam * (d_ref - d_new)
+        if predicted > cfg.predicted_floor:
+            rho = actual / predicted
+        else:  # nothing predicted (round-off level): judge by the actual change alone
+            rho = 1.0 if actual >= -cfg.predicted_floor else -np.inf
+        # the linearisation-error sizing of w_tr (the fast path): step ∝ 1/w_tr, error ∝ step²
+        f_def = math.sqrt(max(lin_err, 1e-16) / cfg.defect_target)
+        if cfg.defect_target <= lin_err <= cfg.defect_high:
+            f_def = 1.0
+        f_def = min(max(f_def, 1.0 / cfg.tr_weight_shrink), cfg.tr_weight_factor)
+        if cfg.adaptation == "none":
+            accepted, factor = True, 1.0
+        elif not strict:  # fast path: the linearisation-error rule
+            accepted, factor = lin_err <= cfg.defect_reject, f_def
+        elif cfg.adaptation == "ratio":  # the ratio test of Mao, Szmuk and Açıkmeşe alone
+            accepted = rho >= cfg.rho0
+            factor = (cfg.tr_shrink if rho < cfg.rho1
+                      else 1.0 if rho < cfg.rho2 else 1.0 / cfg.tr_grow)
+        else:  # strict phase: the ratio test decides, the linearisation error sizes within it
+            accepted = rho >= cfg.rho0 and lin_err <= cfg.defect_reject
+            if not accepted or rho < cfg.rho1:
+                factor = max(cfg.tr_shrink, f_def)  # shrink the region (at least by α)
+            elif rho < cfg.rho2:
+                factor = max(f_def, 1.0 / math.sqrt(cfg.tr_grow))  # moderate: grow ≤ √β
             else:
-                w_tr_next = w_tr
-        elif cfg.adaptation == "defect":
-            accepted = lin_err <= cfg.defect_reject
-            # step ∝ 1/w_tr and linearisation error ∝ step², so aim at defect_target
-            ratio = math.sqrt(max(lin_err, 1e-16) / cfg.defect_target)
-            if cfg.defect_target <= lin_err <= cfg.defect_high:
-                ratio = 1.0
-            w_tr_next = w_tr * min(max(ratio, 1.0 / cfg.tr_weight_shrink), cfg.tr_weight_factor)
-        else:
-            accepted, w_tr_next = True, w_tr
+                factor = max(f_def, 1.0 / cfg.tr_grow)  # sized by the error, growing ≤ β
+        w_tr_next = w_tr * factor
         consistent = max(defect_max, max_new) < cfg.defect_target and vc < cfg.vc_tolerance
-        if accepted and consistent and problem.cost(ref) - cost_new < cfg.cost_stall:
+        if accepted and consistent and cost_ref - cost_new < cfg.cost_stall:
             if w_tr <= cfg.tr_weight_free:
                 closing = True  # stopped paying with a negligible trust region: close out
-            else:
+            elif not strict or rho >= cfg.rho2:
                 w_tr_next = min(w_tr_next, w_tr / cfg.tr_weight_factor)  # let it take larger steps
         if closing:
             w_tr_next = max(w_tr_next, w_tr * cfg.tr_weight_stall)
         history.append(IterationRecord(step, vc, defect_max, lin_err, cost_new, rho, w_tr, accepted,
-                                       sol.status, sol.iterations, sol.solve_time_s))
+                                       sol.status, sol.iterations, sol.solve_time_s, lam, strict))
+        if not accepted and w_tr >= cfg.tr_weight_max:
+            # the region cannot shrink further and still no step reduces J: the reference is
+            # stationary for the ratio test; it is the answer if it is consistent
+            if defect_max < cfg.defect_tolerance and d_ref < cfg.defect_tolerance:
+                converged, status = True, "converged"
+            else:
+                status = "trust region collapsed"
+            break
         w_tr = min(max(w_tr_next, cfg.tr_weight_min), cfg.tr_weight_max)
         if accepted:
-            ref, disc, defect_l1, defect_max = new, disc_new, l1_new, max_new
+            ref, disc, defect, defect_max, d_ref, cost_ref = (new, disc_new, defect_new, max_new,
+                                                              d_new, cost_new)
         elif var.nu is None:
             use_vc = True  # without ν the trust region cannot shorten a step the dynamics force
         if vc >= cfg.vc_tolerance:
             w_vc = min(w_vc * cfg.vc_weight_growth, cfg.vc_weight_max)
+        if not strict and cfg.adaptation == "scvx":
+            # watchdog: the best merit of the fast path; no new best for `watchdog` iterations,
+            # or a cycle (`cycle_window` steps within a factor 2, none shrinking), ends it
+            merit = cost_ref + lam * d_ref
+            if best is None or merit < best[0] - cfg.predicted_floor:
+                best = (merit, (ref, disc, defect, defect_max, d_ref, cost_ref, w_tr))
+                since_best = 0
+            else:
+                since_best += 1
+            recent_steps = (recent_steps + [step])[-cfg.cycle_window:]
+            cycling = (len(recent_steps) == cfg.cycle_window
+                       and min(recent_steps) >= 0.5 * max(recent_steps))
+            if since_best >= cfg.watchdog or cycling:
+                strict, closing = True, False
+                ref, disc, defect, defect_max, d_ref, cost_ref, w_best = best[1]
+                w_tr = min(max(w_best * cfg.tr_shrink, w_tr), cfg.tr_weight_max)
     return SCvxResult(ref, converged, status, it, time.perf_counter() - t_start, history, timing)
 
 

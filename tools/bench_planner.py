@@ -1,12 +1,16 @@
 """Benchmark of the SCvx planner: wall time, iterations and convergence rate.
 
-Repeated solves of the thesis case, then random initial conditions of both scenario families
-(``pdgsim.planning.random_initial_condition``, seeded ``default_rng([seed, i])``). Timing is the
+Repeated solves of the thesis case; warm-started re-plans of the thesis case from a state on
+its reference (node i = 5, 10, 15, 20 in turn: the N - i node problem of
+``guidance.landing.tail_problem``, warm-started with the reference's tail, what recomputation
+needs); then random initial conditions of the scenario families
+(``pdgsim.planning.random_initial_condition``, seeded ``default_rng([seed, i])``; the full
+convergence sweep is ``tools/scvx_sweep.py``). Timing is the
 whole SCvx — scenario loaded → plan in memory — interpreter start excluded. Every plan is also
 checked: fine-step RK4 of its FOH controls through the nonlinear model from x0 (terminal
 position / velocity / attitude error) and the constraints (3.10)-(3.18) at every node.
 
-    python tools/bench_planner.py [--repeats 20] [--random 50] [--seed 0]
+    python tools/bench_planner.py [--repeats 20] [--random 50] [--seed 0] [--families ...]
 """
 
 from __future__ import annotations
@@ -18,9 +22,17 @@ from pathlib import Path
 import numpy as np
 
 from guidance.integrate import rk4_foh
-from guidance.landing import constraint_tolerances, constraint_violations
+from guidance.landing import constraint_tolerances, constraint_violations, tail_problem
+from guidance.scvx import scvx
 from pdgsim.files.scenario import load_scenario
-from pdgsim.planning import FAMILIES, random_initial_condition, scenario_problem, solve_scenario
+from pdgsim.planning import (
+    FAMILIES,
+    FAMILY_SCENARIO,
+    random_initial_condition,
+    scenario_problem,
+    scvx_settings,
+    solve_scenario,
+)
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -53,6 +65,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=20, help="solves of the thesis case")
     ap.add_argument("--random", type=int, default=50, help="random initial conditions per family")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--families", nargs="*", default=list(FAMILIES), choices=FAMILIES)
     args = ap.parse_args()
 
     scenario = load_scenario(SCENARIOS / "thesis.toml")
@@ -74,12 +87,27 @@ def main() -> None:
           f"RK4 terminal error |dr| = {pe:.2e} m, |dv| = {ve:.2e} m/s, attitude {ae:.2e} deg; "
           f"constraints {'hold' if cons else 'VIOLATED'}")
 
-    for family in FAMILIES:
+    # warm-started re-plans from a state on the reference
+    problem, cfg, ref = scenario_problem(scenario), scvx_settings(scenario), result.trajectory
+    times, iters, conv, dmass = [], [], 0, []
+    for r in range(args.repeats):
+        i = (5, 10, 15, 20)[r % 4]
+        t0 = time.perf_counter()
+        tail = tail_problem(problem, ref, i)
+        warm = scvx(tail, cfg)
+        times.append(time.perf_counter() - t0)
+        iters.append(warm.iterations)
+        conv += warm.converged
+        dmass.append(abs(warm.trajectory.x[-1, 0] - ref.x[-1, 0]))
+    _stats("warm re-plan (N - i nodes)", times, iters, conv, args.repeats)
+    print(f"  final mass within {max(dmass):.3f} kg of the reference's")
+
+    for family in args.families:
         times, iters, ok, worst = [], [], 0, [0.0, 0.0, 0.0]
         bad = []
         for i in range(args.random):
             overrides = random_initial_condition(family, np.random.default_rng([args.seed, i]))
-            sc = load_scenario(SCENARIOS / f"{family}.toml", overrides)
+            sc = load_scenario(SCENARIOS / f"{FAMILY_SCENARIO[family]}.toml", overrides)
             t0 = time.perf_counter()
             plan, result = solve_scenario(sc)
             times.append(time.perf_counter() - t0)

@@ -1,0 +1,131 @@
+"""SCvx convergence on hard landings (issue 10): the ratio test, the watchdog, warm starts.
+
+The hard cases are reproducible initial states: the issue's no-RCS divert at the hard edge of its
+widened family (about 107 m/s horizontal towards the pad, 78 m/s down, 18° tilt, 0.16 rad/s),
+with the 7° gimbal cone of the scenario and with the 83° cone of the issue's peer comparison,
+on which the former planner (the fast path alone, ``adaptation="defect"``) cycles to its
+iteration limit. Every plan is checked independently: RK4 of its FOH controls through the
+nonlinear model from x0 (``tests/test_scvx.assert_lands``) and the exact Table 4.2 constraints.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from guidance.integrate import rk4_foh
+from guidance.landing import constraint_tolerances, constraint_violations, tail_problem
+from guidance.scvx import SCvxSettings, scvx
+from pdgsim.files.scenario import load_scenario
+from pdgsim.planning import scenario_problem, scvx_settings, solve_scenario
+from tests.test_scvx import assert_lands
+
+_BACK = np.array([-250.0, 100.0]) / np.hypot(250.0, 100.0)
+#: The issue's hard state: 250 m east, 100 m south, 500 m up; 107 m/s towards the pad.
+HARD = [
+    "initial.position=[250.0, -100.0, 500.0]",
+    f"initial.velocity=[{float(107.0 * _BACK[0])!r}, {float(107.0 * _BACK[1])!r}, -78.0]",
+]
+HARD_ROLL = HARD + ["initial.euler_deg=[18.0, 0.0, 0.0]", "initial.omega=[0.16, 0.0, 0.0]"]
+HARD_PITCH = HARD + ["initial.euler_deg=[0.0, -18.0, 0.0]", "initial.omega=[0.0, -0.16, 0.0]"]
+CONE_83 = ["constraints.gimbal_max_deg=83.0"]
+
+
+def _scenario(overrides):
+    return load_scenario("scenarios/divert_no_rcs.toml", overrides)
+
+
+def test_issue_hard_state_converges_and_lands():
+    scenario = _scenario(HARD_ROLL)
+    _, result = solve_scenario(scenario)
+    assert_lands(scenario, result)
+
+
+@pytest.mark.parametrize("overrides", [HARD_ROLL, HARD_PITCH], ids=["roll", "pitch"])
+def test_hard_state_with_the_83_degree_cone_converges_where_the_fast_path_cycles(overrides):
+    """The former planner (the fast path alone, 30 iterations) does not converge; the watchdog
+    hands over to the ratio test, which does."""
+    scenario = _scenario(overrides + CONE_83)
+    problem = scenario_problem(scenario)
+    if overrides is HARD_ROLL:  # (the pitch case behaves alike; once is enough for the suite)
+        fast_only = scvx(problem, dataclasses.replace(scvx_settings(scenario),
+                                                      adaptation="defect", max_iterations=30))
+        assert not fast_only.converged
+
+    result = scvx(problem, scvx_settings(scenario))
+    assert_lands(scenario, result)
+    strict = [h for h in result.history if h.strict]
+    assert strict, "the ratio test was never reached"
+    # in the strict phase the ratio test decides: every accepted step has ρ ≥ ρ0 and a
+    # linearisation error the rule accepts; a rejected one has not
+    cfg = scvx_settings(scenario)
+    for h in strict[:-1]:
+        ok = h.rho >= cfg.rho0 and h.new_defect <= cfg.defect_reject
+        assert h.accepted == ok
+    if overrides is HARD_ROLL:
+        # the wider cone can only help: a local method lands at least near the fuel of the 7°
+        # solution (measured: 27201.7 kg at 83°, 26893.1 kg at 7°)
+        _, narrow = solve_scenario(_scenario(overrides))
+        assert result.trajectory.x[-1, 0] > 0.98 * narrow.trajectory.x[-1, 0]
+
+
+def test_ratio_test_alone_converges_the_thesis_case():
+    """adaptation="ratio": Mao, Szmuk and Açıkmeşe's rule from the first iteration (no fast
+    path): it converges too, more slowly, to a landing that is checked independently."""
+    scenario = load_scenario("scenarios/thesis.toml")
+    result = scvx(scenario_problem(scenario),
+                  dataclasses.replace(scvx_settings(scenario), adaptation="ratio"))
+    assert_lands(scenario, result)
+    assert all(h.rho >= 0.0 for h in result.history if h.accepted)
+    assert any(not h.accepted for h in result.history)  # the test does reject
+
+
+def test_warm_started_replan_from_the_reference_tail():
+    """The re-plan from node i of a converged reference, warm-started with its tail: one or two
+    iterations, the reference's fuel (principle of optimality), and it flies: RK4 from x̄_i."""
+    scenario = load_scenario("scenarios/thesis.toml")
+    problem = scenario_problem(scenario)
+    _, result = solve_scenario(scenario)
+    ref = result.trajectory
+    i = 10
+    tail = tail_problem(problem, ref, i)
+    assert tail.nodes == problem.nodes - i
+    np.testing.assert_allclose(tail.initial_guess().x, ref.x[i:])
+    replan = scvx(tail, scvx_settings(scenario))
+    assert replan.converged and replan.iterations <= 2
+    assert abs(replan.trajectory.x[-1, 0] - ref.x[-1, 0]) < 0.5  # kg
+    np.testing.assert_allclose(replan.trajectory.t[-1], ref.t[-1] - ref.t[i], rtol=1e-3)
+    xe = rk4_foh(tail.x0, replan.trajectory.t, replan.trajectory.u, tail.params)[-1]
+    assert np.linalg.norm(xe[1:4] - tail.xf[1:4]) <= 1.0
+    assert np.linalg.norm(xe[4:7] - tail.xf[4:7]) <= 0.2
+    viol = constraint_violations(tail, replan.trajectory)
+    tol = constraint_tolerances(tail)
+    assert all(viol[k] <= tol[k] for k in viol), viol
+
+
+def test_warm_start_from_a_perturbed_state_still_converges():
+    """A measured state 2 m and 0.5 m/s off the reference at node 10: the warm start is no
+    longer consistent at its first node, SCvx still converges from it and lands."""
+    scenario = load_scenario("scenarios/thesis.toml")
+    problem = scenario_problem(scenario)
+    _, result = solve_scenario(scenario)
+    x0 = result.trajectory.x[10].copy()
+    x0[1:4] += [2.0, -1.0, 1.0]
+    x0[4:7] += [0.5, 0.0, -0.3]
+    tail = tail_problem(problem, result.trajectory, 10, x0=x0)
+    replan = scvx(tail, scvx_settings(scenario))
+    assert replan.converged, replan.status
+    np.testing.assert_allclose(replan.trajectory.x[0], x0, atol=1e-6)
+    xe = rk4_foh(x0, replan.trajectory.t, replan.trajectory.u, tail.params)[-1]
+    assert np.linalg.norm(xe[1:4] - tail.xf[1:4]) <= 1.0
+
+
+def test_guess_of_the_wrong_length_is_refused():
+    scenario = load_scenario("scenarios/thesis.toml")
+    problem = scenario_problem(scenario)
+    guess = problem.initial_guess()
+    short = dataclasses.replace(problem, nodes=problem.nodes - 1, guess=guess)
+    with pytest.raises(ValueError, match="nodes"):
+        scvx(short, SCvxSettings())

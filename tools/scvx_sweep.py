@@ -1,0 +1,167 @@
+"""Convergence sweep of the SCvx planner over seeded initial states of a scenario family.
+
+State i of a family is ``pdgsim.planning.random_initial_condition(family, default_rng([seed, i]))``
+applied to the family's scenario file (``--gimbal`` sets ``constraints.gimbal_max_deg`` too, e.g.
+the no-RCS family with the 7° and the 83° cone). Every plan SCvx reports converged is checked
+independently before it counts:
+
+* its FOH controls are integrated from x0 through the nonlinear model (3.9) by a fine-step RK4
+  (50 steps per interval, :func:`guidance.integrate.rk4_foh`, not the discretisation's), and must
+  reach the target within 1 m, 0.2 m/s and 1° (the tests' criterion);
+* the Table 4.2 constraints (3.10)-(3.18), in their exact unconvexified forms including the rates
+  (3.17), must hold at every node (:func:`guidance.landing.constraint_violations` within
+  :func:`guidance.landing.constraint_tolerances`).
+
+Printed: convergence rate, iterations and wall time (min / median / max and a few percentiles),
+and every failure as a reproducible ``pdgsim plan`` command line. ``--json`` writes one record
+per state (overrides, status, iterations, time, final mass, checks) for comparisons.
+
+    python tools/scvx_sweep.py --family divert_no_rcs_wide --gimbal 83 --count 1000 --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from guidance.integrate import rk4_foh
+from guidance.landing import constraint_tolerances, constraint_violations
+from pdgsim.files.scenario import load_scenario
+from pdgsim.planning import (
+    FAMILIES,
+    FAMILY_SCENARIO,
+    random_initial_condition,
+    scenario_problem,
+    solve_scenario,
+)
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+
+#: Terminal errors the RK4 check accepts: position m, velocity m/s, attitude deg.
+TERMINAL_TOLERANCE = (1.0, 0.2, 1.0)
+
+
+def overrides_of(family: str, seed: int, i: int, gimbal: float | None,
+                 extra: list[str]) -> list[str]:
+    """The ``--set`` overrides of state i (family draw, then the gimbal cone, then ``extra``)."""
+    ov = random_initial_condition(family, np.random.default_rng([seed, i]))
+    if gimbal is not None:
+        ov.append(f"constraints.gimbal_max_deg={float(gimbal)}")
+    return ov + list(extra)
+
+
+def check_plan(scenario, trajectory) -> dict:
+    """Independent check of a plan: RK4 terminal errors and exact constraint violations."""
+    problem = scenario_problem(scenario)
+    xe = rk4_foh(problem.x0, trajectory.t, trajectory.u, problem.params, substeps=50)[-1]
+    xf = problem.xf
+    errors = (
+        float(np.linalg.norm(xe[1:4] - xf[1:4])),
+        float(np.linalg.norm(xe[4:7] - xf[4:7])),
+        float(np.degrees(np.max(np.abs(xe[7:10] - xf[7:10])))),
+    )
+    viol = constraint_violations(problem, trajectory)
+    tol = constraint_tolerances(problem)
+    violated = {k: v for k, v in viol.items() if v > tol[k]}
+    lands = all(e <= t for e, t in zip(errors, TERMINAL_TOLERANCE))
+    return {"terminal_error": errors, "violated": violated, "lands": lands,
+            "constraints_ok": not violated}
+
+
+def plan_one(scenario_file: Path, overrides: list[str]) -> dict:
+    """Plan one state and check it; a JSON-ready record."""
+    scenario = load_scenario(scenario_file, overrides)
+    t0 = time.perf_counter()
+    plan, result = solve_scenario(scenario)
+    elapsed = time.perf_counter() - t0
+    rec = {"overrides": overrides, "status": result.status, "iterations": result.iterations,
+           "time_s": elapsed, "final_mass": float(plan.x[-1, 0]), "tf": float(plan.t[-1]),
+           "rejected": sum(not h.accepted for h in result.history)}
+    chk = check_plan(scenario, result.trajectory)
+    rec.update(chk)
+    rec["ok"] = bool(result.converged and chk["lands"] and chk["constraints_ok"])
+    return rec
+
+
+def _percentiles(values) -> str:
+    v = np.asarray(values, dtype=float)
+    q = np.percentile(v, [10, 50, 90, 99])
+    return (f"min {v.min():.3g} / p10 {q[0]:.3g} / median {q[1]:.3g} / p90 {q[2]:.3g} / "
+            f"p99 {q[3]:.3g} / max {v.max():.3g}")
+
+
+def summarise(label: str, records: list[dict], scenario_file: Path) -> str:
+    """The printed report: rates, distributions, failures as command lines."""
+    n = len(records)
+    ok = [r for r in records if r["ok"]]
+    lines = [f"{label}: {len(ok)}/{n} converged and checked ({100.0 * len(ok) / max(n, 1):.1f} %)"]
+    if records:
+        lines.append("  iterations  " + _percentiles([r["iterations"] for r in records]))
+        lines.append("  time ms     " + _percentiles([1e3 * r["time_s"] for r in records]))
+        lines.append("  rejected steps per plan  "
+                     + _percentiles([r["rejected"] for r in records]))
+        hist = np.bincount([r["iterations"] for r in records])
+        lines.append("  iterations histogram  "
+                     + " ".join(f"{k}:{c}" for k, c in enumerate(hist) if c))
+    for r in records:
+        if not r["ok"]:
+            why = r["status"]
+            if r["status"] == "converged":
+                why = f"check failed: terminal errors {r['terminal_error']}, violated {r['violated']}"
+            sets = " ".join(f"--set '{o}'" for o in r["overrides"])
+            lines.append(f"  FAIL state {r['index']} ({why}, {r['iterations']} iterations): "
+                         f"python -m pdgsim plan {scenario_file} {sets} --out /tmp/p.npz")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--family", choices=FAMILIES, required=True)
+    ap.add_argument("--count", type=int, default=100, help="number of states M")
+    ap.add_argument("--start", type=int, default=0, help="index of the first state")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--gimbal", type=float, default=None, help="constraints.gimbal_max_deg, deg")
+    ap.add_argument("--set", dest="extra", action="append", default=[], metavar="KEY=VALUE",
+                    help="further scenario overrides for every state")
+    ap.add_argument("--json", type=Path, default=None, help="write per-state records here")
+    ap.add_argument("--progress", type=int, default=0, help="print a line every N states")
+    ap.add_argument("--report", type=Path, default=None, metavar="JSON",
+                    help="only summarise the records of an earlier --json file (may be partial)")
+    args = ap.parse_args(argv)
+
+    scenario_file = SCENARIOS / f"{FAMILY_SCENARIO[args.family]}.toml"
+    if args.report is not None:
+        records = json.loads(args.report.read_text())
+        print(summarise(f"{args.family} ({args.report}, {len(records)} states)", records,
+                        scenario_file))
+        return 0 if all(r["ok"] for r in records) else 1
+    records = []
+    t_start = time.perf_counter()
+    for i in range(args.start, args.start + args.count):
+        rec = plan_one(scenario_file, overrides_of(args.family, args.seed, i, args.gimbal,
+                                                   args.extra))
+        rec["index"] = i
+        records.append(rec)
+        if args.progress and len(records) % args.progress == 0:
+            nok = sum(r["ok"] for r in records)
+            print(f"  ... {len(records)} states, {nok} ok, {time.perf_counter() - t_start:.0f} s",
+                  flush=True)
+        if args.json is not None and len(records) % 20 == 0:
+            args.json.write_text(json.dumps(records))
+    if args.json is not None:
+        args.json.write_text(json.dumps(records))
+    label = (f"{args.family} (seed {args.seed}, states {args.start}..{args.start + args.count - 1}"
+             + (f", gimbal {args.gimbal:g} deg" if args.gimbal is not None else "") + ")")
+    print(summarise(label, records, scenario_file.relative_to(Path.cwd())
+                    if scenario_file.is_relative_to(Path.cwd()) else scenario_file))
+    print(f"  wall time {time.perf_counter() - t_start:.0f} s")
+    return 0 if all(r["ok"] for r in records) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
