@@ -81,7 +81,9 @@ def plan_one(scenario_file: Path, overrides: list[str]) -> dict:
     elapsed = time.perf_counter() - t0
     rec = {"overrides": overrides, "status": result.status, "iterations": result.iterations,
            "time_s": elapsed, "final_mass": float(plan.x[-1, 0]), "tf": float(plan.t[-1]),
-           "rejected": sum(not h.accepted for h in result.history)}
+           "rejected": sum(not h.accepted for h in result.history),
+           "virtual_control": float(min((h.virtual_control for h in result.history
+                                         if np.isfinite(h.virtual_control)), default=np.nan))}
     chk = check_plan(scenario, result.trajectory)
     rec.update(chk)
     rec["ok"] = bool(result.converged and chk["lands"] and chk["constraints_ok"])
@@ -113,6 +115,9 @@ def summarise(label: str, records: list[dict], scenario_file: Path) -> str:
             why = r["status"]
             if r["status"] == "converged":
                 why = f"check failed: terminal errors {r['terminal_error']}, violated {r['violated']}"
+            if r.get("virtual_control", 0.0) > 1e-3:
+                why += (f"; virtual control never below {r['virtual_control']:.2g}: no dynamically"
+                        " consistent landing near the iterates, likely infeasible")
             sets = " ".join(f"--set '{o}'" for o in r["overrides"])
             lines.append(f"  FAIL state {r['index']} ({why}, {r['iterations']} iterations): "
                          f"python -m pdgsim plan {scenario_file} {sets} --out /tmp/p.npz")
