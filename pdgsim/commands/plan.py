@@ -19,6 +19,8 @@ _REASONS = {
     "iteration limit": "iteration limit reached",
     "subproblem PrimalInfeasible": "infeasible convex subproblem (the landing looks infeasible)",
     "subproblem DualInfeasible": "unbounded convex subproblem",
+    "trust region collapsed": "no step reduces the penalised cost at an inconsistent iterate "
+                              "(trust region at its limit)",
 }
 
 
@@ -42,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     if not plan.converged:
         reason = _REASONS.get(result.status, result.status)
         detail = f" after {result.iterations} iterations"
-        if result.status == "iteration limit" and last is not None:
+        if result.status in ("iteration limit", "trust region collapsed") and last is not None:
             if last.virtual_control > 1e-3:
                 detail += (f": the dynamics could not be met (virtual control {last.virtual_control:.2e}"
                            " remained), the landing looks infeasible")
