@@ -37,10 +37,11 @@ credits at least (1 - σ) of λ × the feasibility gain (the usual penalty-param
    e ∝ step²; at most ×``tr_weight_factor`` / ÷``tr_weight_shrink`` per iteration, unchanged
    while e_target ≤ e ≤ e_high); z* is rejected if e > ``defect_reject``. The fast path may
    accept steps with ρ < 0 (non-monotone: they often lead to a better optimum).
-2. **Watchdog** (ends the fast path): if J has not reached a new best for ``watchdog``
-   consecutive iterations, or the steps cycle (``cycle_window`` steps in a row within a factor 2
-   of each other, none shrinking), the loop returns to the best iterate of the fast path, with
-   w_tr ≥ α × its weight then, and continues in the strict phase.
+2. **Watchdog** (ends the fast path): progress is a new best J, or a new best cost (by more
+   than ``cost_stall``) of an iterate without virtual control and with defects below e_target. After ``watchdog`` iterations without
+   progress, or a cycle (``cycle_window`` steps in a row within a factor 2 of each other, none
+   shrinking, and no progress over as many iterations), the loop returns to the best-J iterate
+   of the fast path, with w_tr ≥ α × its weight then, and continues in the strict phase.
 3. **Strict phase** (the ratio test, thresholds ρ0 < ρ1 < ρ2 = ``rho0, rho1, rho2``,
    α = ``tr_shrink``, β = ``tr_grow``):
 
@@ -268,7 +269,7 @@ class SCvxSettings:
     merit_weight: float = 10.0
     defect_tolerance: float = 1e-4
     cycle_window: int = 10
-    watchdog: int = 20
+    watchdog: int = 15
     warm_close: bool = True
     defect_reject: float = 3e-1
     defect_target: float = 3e-2
@@ -489,6 +490,7 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
     strict = cfg.adaptation == "ratio" or cfg.watchdog <= 0
     best = None  # (merit, state) of the best accepted iterate of the fast path
     since_best = 0
+    best_cost = np.inf  # best cost of the fast path at defects below e_target, without ν
     for it in range(1, cfg.max_iterations + 1):
         tight = closing or loose is None
         sol, var = solve(w_tr, tight)
@@ -584,17 +586,23 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
         if vc >= cfg.vc_tolerance:
             w_vc = min(w_vc * cfg.vc_weight_growth, cfg.vc_weight_max)
         if not strict and cfg.adaptation == "scvx":
-            # watchdog: the best merit of the fast path; no new best for `watchdog` iterations,
-            # or a cycle (`cycle_window` steps within a factor 2, none shrinking), ends it
+            # watchdog: progress is a new best J, or a new best cost (by more than cost_stall)
+            # at defects below e_target without virtual control; `watchdog` iterations without progress, or a cycle
+            # (`cycle_window` steps in a row within a factor 2, none shrinking) without progress
+            # over as many iterations, end the fast path
             merit = cost_ref + lam * d_ref
-            if best is None or merit < best[0] - cfg.predicted_floor:
+            progress = False
+            if accepted and (best is None or merit < best[0] - cfg.predicted_floor):
                 best = (merit, (ref, disc, defect, defect_max, d_ref, cost_ref, w_tr))
-                since_best = 0
-            else:
-                since_best += 1
+                progress = True
+            if (accepted and max_new <= cfg.defect_target and vc < cfg.vc_tolerance
+                    and cost_new < best_cost - cfg.cost_stall):
+                best_cost, progress = cost_new, True
+            since_best = 0 if progress else since_best + 1
             recent_steps = (recent_steps + [step])[-cfg.cycle_window:]
             cycling = (len(recent_steps) == cfg.cycle_window
-                       and min(recent_steps) >= 0.5 * max(recent_steps))
+                       and min(recent_steps) >= 0.5 * max(recent_steps)
+                       and since_best >= cfg.cycle_window)
             if since_best >= cfg.watchdog or cycling:
                 strict, closing = True, False
                 ref, disc, defect, defect_max, d_ref, cost_ref, w_best = best[1]

@@ -129,3 +129,24 @@ def test_guess_of_the_wrong_length_is_refused():
     short = dataclasses.replace(problem, nodes=problem.nodes - 1, guess=guess)
     with pytest.raises(ValueError, match="nodes"):
         scvx(short, SCvxSettings())
+
+
+def test_watchdog_lets_a_productive_fast_path_finish():
+    """Widened thesis family, state 122 (seed 0): the fast path needs 29 iterations, its long
+    steps look like a cycle from iteration 15 on while the cost improves at small defects. The
+    watchdog must not cut it short (it did, when progress was measured by J alone: the strict
+    phase then crept from a near-empty-tank iterate). Same landing as the fast path alone."""
+    overrides = [
+        "initial.position=[-211.77478400567918, 63.607076990312635, 363.009788795489]",
+        "initial.velocity=[0.07156085272775649, -0.2985683373958437, -5.031249791006715]",
+        "initial.euler_deg=[-23.285384588339358, -2.6978245874207554, 0.0]",
+        "initial.omega=[0.07432853542589513, -0.0014701172991378186, -0.08366341436726935]",
+    ]
+    scenario = load_scenario("scenarios/thesis.toml", overrides)
+    _, result = solve_scenario(scenario)
+    assert_lands(scenario, result)
+    fast_only = scvx(scenario_problem(scenario),
+                     dataclasses.replace(scvx_settings(scenario), adaptation="defect"))
+    assert fast_only.converged
+    m, m_fast = result.trajectory.x[-1, 0], fast_only.trajectory.x[-1, 0]
+    assert abs(m - m_fast) <= 1e-3 * m_fast
