@@ -14,17 +14,47 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import tomllib
+from pathlib import Path
 
 import numpy as np
 
 from guidance.funnel.feasible import InfeasibleReference
 from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed
-from guidance.funnel.settings import MULTIPLIERS, SOLVERS, VALIDITY, VARIANTS, FunnelSettings
+from guidance.funnel.settings import (
+    MULTIPLIERS,
+    RATE_LIMITS,
+    SOLVERS,
+    VALIDITY,
+    VARIANTS,
+    FunnelSettings,
+)
 from guidance.funnel.synthesis import FunnelResult, format_projection, synthesize_funnel
 from pdgsim.errors import BadInput, JobFailed
 from pdgsim.files.planfile import Plan
 from pdgsim.files.scenario import Scenario
 from pdgsim.simulation.disturbance import disturbance_bounds
+
+#: ``[planner]`` margins that ``pdgsim plan --funnel`` applies when the scenario leaves them unset:
+#: room for the feedback u = ū + K η below the speed limit (3.13) and the rate limits (3.17)
+#: (the values of ``scenarios/thesis_funnel.toml``). Without them the thesis reference rides
+#: ||v|| = speed_max, and no funnel around it keeps the speed limit.
+FUNNEL_PLANNER_MARGINS = {"speed_margin": 0.1, "throttle_rate_margin": 0.25,
+                          "gimbal_rate_margin": 0.25}
+
+
+def funnel_margin_overrides(path: str | Path, overrides: list[str] | tuple[str, ...]) -> list[str]:
+    """``--set`` items of the :data:`FUNNEL_PLANNER_MARGINS` the scenario file and the overrides
+    leave unset (an explicit value, 0 included, is kept). An unreadable file gives none (the
+    scenario loader reports it)."""
+    try:
+        raw = tomllib.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return []
+    planner = raw.get("planner", {})
+    given = {item.split("=", 1)[0].strip() for item in overrides}
+    return [f"planner.{key}={value}" for key, value in FUNNEL_PLANNER_MARGINS.items()
+            if not (isinstance(planner, dict) and key in planner) and f"planner.{key}" not in given]
 
 
 def funnel_settings(scenario: Scenario) -> FunnelSettings:
@@ -34,7 +64,8 @@ def funnel_settings(scenario: Scenario) -> FunnelSettings:
     except AttributeError:
         settings = FunnelSettings()
     for key, accepted in (("variant", VARIANTS), ("multipliers", MULTIPLIERS),
-                          ("validity", VALIDITY), ("inner_solver", SOLVERS)):
+                          ("validity", VALIDITY), ("inner_solver", SOLVERS),
+                          ("rate_limits", RATE_LIMITS)):
         value = getattr(settings, key)
         if value not in accepted:
             raise BadInput(f"{scenario.source}: funnel.{key}: must be one of "
@@ -96,6 +127,11 @@ def add_funnel(plan: Plan, scenario: Scenario, verbose: bool = True) -> Plan:
               f"{'holds' if res.decay.worst_decay <= 0 else 'VIOLATED'} "
               f"(max V̇ + αV {res.decay.worst_decay:+.3f}); entry projections at t0: "
               f"{format_projection(res.entry_projection())}")
+        print(f"funnel certificate: {res.guarantee()}")
+        print("funnel timing: " + ", ".join(f"{k} {v:.1f} s" for k, v in res.timings.items()))
+    if not res.invariant and verbose:
+        print("WARNING: this funnel is NOT certified invariant on the nonlinear model "
+              f"({res.guarantee()})", file=sys.stderr, flush=True)
     if not res.certificate.passed:
         print(f"WARNING: funnel certificate FAILED: worst rescaled LMI eigenvalue "
               f"{res.certificate.worst_margin:.3e} at {res.certificate.worst_constraint} "
@@ -113,4 +149,5 @@ def with_funnel(plan: Plan, res: FunnelResult) -> Plan:
     return dataclasses.replace(
         plan, Q=res.Q, Y=res.Y, K=res.K, alpha=float(res.alpha),
         gamma=np.asarray(res.gamma, float).reshape(len(plan.t), -1).max(axis=1),
-        funnel_time_s=float(res.time_s))
+        funnel_time_s=float(res.time_s), funnel_certificate=res.guarantee(),
+        funnel_decay_margin=float(res.decay.worst_decay))

@@ -100,12 +100,47 @@ def test_cli_plan_funnel_writes_fields_and_prints_iteration_table(tmp_path, caps
     assert re.search(r"funnel it 1: \S+", text) and "kappa" in text
     assert "entry t0: m " in text
     assert "certificate PASSED" in text
+    assert "funnel certificate: " in text and "validity decay (c = 0.5)" in text
     plan = load_plan(out)
+    assert "validity decay (c = 0.5); LMI certificate passed" in plan.funnel_certificate
+    assert plan.funnel_decay_margin == pytest.approx(
+        float(text.split("max V̇ + αV ")[-1].split()[0]), abs=1e-3)
     assert plan.has_funnel and plan.gamma.shape == (5,) and plan.funnel_time_s > 0
     # the file's funnel is an ellipsoid at every node (K = Y Q⁻¹ by construction: not asserted)
     assert plan.Q.shape == (5, 13, 13) and plan.Y.shape == (5, 6, 13)
     assert np.all(np.linalg.eigvalsh(0.5 * (plan.Q + plan.Q.transpose(0, 2, 1)))[:, 0] > 0.0)
     np.testing.assert_allclose(plan.Q, plan.Q.transpose(0, 2, 1), rtol=0, atol=0)
+
+
+def test_cli_funnel_plans_the_thesis_case_with_feedback_margins(tmp_path, capsys):
+    """``pdgsim plan scenarios/thesis.toml --funnel`` works out of the box: the planner margins
+    of the funnel are applied where the scenario leaves them unset, printed, and stored in the
+    plan's resolved scenario; an explicit margin is kept (0: the reference rides the speed
+    limit, and the synthesis says so)."""
+    from pdgsim.cli import main
+    from pdgsim.files.scenario import loads_scenario
+    from pdgsim.funnelplan import FUNNEL_PLANNER_MARGINS
+
+    out = tmp_path / "plan.npz"
+    fast = ["--set", "planner.nodes=5", "--set", "funnel.max_iterations=0", "--set",
+            "funnel.samples_per_node=20"]
+    code = main(["plan", "scenarios/thesis.toml", *fast, "--funnel", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    assert "planner margins for the funnel feedback" in text
+    stored = loads_scenario(load_plan(out).scenario).planner
+    assert stored.speed_margin == FUNNEL_PLANNER_MARGINS["speed_margin"] == 0.1
+    assert stored.throttle_rate_margin == stored.gimbal_rate_margin == 0.25
+    assert "NOT INVARIANT: validity none" in load_plan(out).funnel_certificate  # γ = 0 asked
+    # an explicit margin is the user's: kept, the others still default
+    code = main(["plan", "scenarios/thesis.toml", *fast, "--set", "planner.speed_margin=0.0",
+                 "--funnel", "--out", str(out)])
+    captured = capsys.readouterr()
+    assert code == 1 and "speed limit" in captured.err and "planner.speed_margin" in captured.err
+    # without --funnel the scenario plans as written (no margins)
+    code = main(["plan", "scenarios/thesis.toml", "--set", "planner.nodes=5", "--out", str(out)])
+    assert code == 0 and "planner margins" not in capsys.readouterr().out
+    assert loads_scenario(load_plan(out).scenario).planner.speed_margin == 0.0
 
 
 def test_local_search_of_the_outer_problem_raises_the_sampled_gamma(small_case):
@@ -129,17 +164,21 @@ def test_local_search_of_the_outer_problem_raises_the_sampled_gamma(small_case):
     assert refined.gamma.sum() > 1.05 * plain.gamma.sum()
 
 
-def test_decay_validity_gives_a_larger_funnel_meeting_the_decay_condition(small_case):
-    """``funnel.validity = "decay"``: the smallest multiple of the sampled γ whose funnel meets
-    (3.43) on the nonlinear model. Its entry is larger than the γ-covered one in every group,
-    its LMIs pass the certificate, and the fresh decay check of the result holds."""
-    _scenario, plan, res_lip = small_case
-    sc = load_scenario(SCENARIO, [*SMALL, 'funnel.validity="decay"'])
-    res = synthesize_for_plan(plan, sc, verbose=False)
-    assert res.certificate.passed and res.converged
-    assert res.decay.worst_decay <= 0.0
+def test_default_funnel_is_the_decay_one_larger_than_lipschitz_and_invariant(small_case):
+    """The default (``validity = "decay"``, issue 9): the smallest multiple of the sampled γ
+    whose funnel meets (3.43) on the nonlinear model. Its LMIs pass the certificate, the fresh
+    decay check of the result holds, the rate check (3.17) of the law is reported, and its entry
+    is larger than the γ-covered (``"lipschitz"``) one in every group."""
+    _scenario, plan, res = small_case
+    assert res.validity.startswith("decay") and res.invariant and res.converged
+    assert res.certificate.passed and res.decay.worst_decay <= 0.0
+    assert res.rates is not None
+    assert res.guarantee().startswith("INVARIANT: validity decay")
+    sc = load_scenario(SCENARIO, [*SMALL, 'funnel.validity="lipschitz"'])
+    res_lip = synthesize_for_plan(plan, sc, verbose=False)
+    assert res_lip.validity == "lipschitz" and res_lip.certificate.passed
     assert np.all(res.entry_projection()[1:] > res_lip.entry_projection()[1:])
-    # the sector bound of the γ used does not cover this funnel: that is the point
+    # the sector bound of the γ used does not cover the decay funnel: that is the point
     assert not res.gamma_valid
 
 
@@ -186,4 +225,18 @@ def test_unknown_validity_is_one_line_bad_input(capsys, tmp_path):
                  "--out", str(tmp_path / "plan.npz")])
     err = capsys.readouterr().err.strip()
     assert code == 2
-    assert err.count("\n") == 0 and "funnel.validity: must be one of lipschitz, decay" in err
+    assert err.count("\n") == 0 and "funnel.validity: must be one of decay, lipschitz" in err
+
+
+@pytest.mark.slow
+def test_window_refinement_keeps_the_checks_and_never_shrinks_the_entry(small_case):
+    """``funnel.window_refine``: one more solve with c per node window after the bisection. A
+    smaller γ only relaxes the LMIs, so the entry volume (the objective, log det Q(t_0)) of the
+    funnel returned is at least the default's, and it carries the same two certificates."""
+    _scenario, plan, res = small_case
+    sc = load_scenario(SCENARIO, [*SMALL, "funnel.window_refine=true"])
+    ref = synthesize_for_plan(plan, sc, verbose=False)
+    assert ref.invariant and ref.certificate.passed and ref.decay.worst_decay <= 0.0
+    assert ref.validity.startswith("decay")
+    assert len(ref.iterations) in (len(res.iterations), len(res.iterations) + 1)
+    assert np.linalg.slogdet(ref.Q[0])[1] >= np.linalg.slogdet(res.Q[0])[1] - 1e-3

@@ -6,7 +6,11 @@
 
 For each variant: min / median / max over the repeats of the whole synthesis wall time, the
 number of SDP solves, the median SDP time per solve and per solver iteration, the certificate
-margin and the entry projections at t_0 (eq. 4.4). The machine is shared: quote medians.
+margin and the entry projections at t_0 (eq. 4.4); the CPU time of the process over the
+synthesis (less sensitive to other jobs on a shared machine than the wall time), and the parts
+of the synthesis (``FunnelResult.timings``: SDP solves of γ = 0 and of the search, re-solves for
+the certificate, γ sampling, decay and rate checks of the search and of the result, a-posteriori
+γ), each min / median / max. The machine is shared: quote medians.
 ``--save-dir`` writes the funnel plan of each variant (last repeat) as DIR/funnel_<variant>.npz,
 for ``tools/funnel_study.py``.
 """
@@ -52,8 +56,10 @@ def main(argv: list[str] | None = None) -> int:
         d = scenario.disturbance
         bounds = disturbance_bounds(d.bound_translational, d.bound_rotational)
         totals, sdp_times, per_iter, solves, outcome, proj = [], [], [], [], "", None
+        cpu, parts = [], {}
         for rep in range(args.repeats):
             t0 = time.perf_counter()
+            c0 = time.process_time()
             try:
                 res = synthesize_funnel(
                     plan.t, plan.x, plan.u, scenario.vehicle, scenario.environment,
@@ -64,32 +70,41 @@ def main(argv: list[str] | None = None) -> int:
                 outcome = f"FAILED: {exc}"
                 continue
             totals.append(res.time_s)
+            cpu.append(time.process_time() - c0)
+            for key, value in res.timings.items():
+                parts.setdefault(key, []).append(value)
             solves.append(len(res.iterations))
             for it in res.iterations:
                 sdp_times.append(it.solve_time_s)
                 per_iter.append(it.solve_time_s / max(it.solver_iterations, 1))
             outcome = (f"certificate {'passed' if res.certificate.passed else 'FAILED'} "
                        f"(worst {res.certificate.worst_margin:.2e}), "
-                       f"{'converged' if res.converged else 'not converged'}")
+                       f"{'converged' if res.converged else 'not converged'}; "
+                       f"{res.guarantee()}")
             proj = res.entry_projection()
             if args.save_dir:
                 out = Path(args.save_dir)
                 out.mkdir(parents=True, exist_ok=True)
                 save_plan(with_funnel(plan, res), out / f"funnel_{variant}.npz")
-        rows.append((variant, len(plan.t), totals, solves, sdp_times, per_iter, outcome, proj))
+        rows.append((variant, len(plan.t), totals, solves, sdp_times, per_iter, outcome, proj,
+                     cpu, parts))
 
     print()
     print(f"funnel synthesis on {args.scenario} ({args.repeats} repeat(s)); times in s, "
           "min / median / max")
     print(f"{'variant':9s} {'N':>3s} {'total':>25s} {'SDP solves':>10s} {'SDP per solve':>25s} "
           f"{'s per IPM it':>12s}  outcome")
-    for variant, n, totals, solves, sdp, per_it, outcome, proj in rows:
+    for variant, n, totals, solves, sdp, per_it, outcome, proj, cpu, parts in rows:
         ns = f"{statistics.median(solves):.0f}" if solves else "-"
         pit = f"{statistics.median(per_it):.2f}" if per_it else "-"
         print(f"{variant:9s} {n:3d} {_stats(totals):>25s} {ns:>10s} {_stats(sdp):>25s} "
               f"{pit:>12s}  {outcome}")
         if proj is not None:
             print(f"{'':13s}entry t0: {format_projection(proj)}")
+        if cpu:
+            print(f"{'':13s}CPU time of the synthesis: {_stats(cpu)}")
+        for key, values in parts.items():
+            print(f"{'':13s}{key:22s} {_stats(values)}")
     return 0
 
 

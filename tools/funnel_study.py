@@ -19,8 +19,11 @@ plan and its funnel stay as they are).
 model (:mod:`pdgsim.studies.funnel_decay`, ``--samples`` boundary samples per node, default 2000 then)
 and flights of the funnel controller on the analytic plant from the boundary in the worst
 direction of every node window (:func:`pdgsim.studies.funnel_decay.decay_flights`: started at the worst
-time and up to 0.3 s before it); it prints the largest V̇ + αV and V̇ per node and the largest V
-of each window's flight, ``--plots DIR`` writes ``funnel_decay.png``. Exit 0 when done (whatever the numbers say), 2 on bad input (one line).
+time and up to 0.3 s before it; with ``--set control.rate_limits=true`` the controller applies
+the (3.17) limiter and the flights count the updates it changed); it prints the largest V̇ + αV
+and V̇ per node, the rate check (3.17) of the law in the funnel
+(:func:`pdgsim.studies.funnel_decay.plan_rate_check`) and the largest V of each window's flight,
+``--plots DIR`` writes ``funnel_decay.png``. Exit 0 when done (whatever the numbers say), 2 on bad input (one line).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from guidance.funnel.synthesis import describe_decay
+from guidance.funnel.synthesis import describe_decay, describe_rates
 from pdgsim.errors import BadInput
 from pdgsim.files.planfile import load_plan
 from pdgsim.files.scenario import loads_scenario
@@ -42,6 +45,7 @@ from pdgsim.studies.funnel_decay import (
     LEAVE_TOL,
     decay_flights,
     plan_decay_check,
+    plan_rate_check,
     write_decay_figure,
 )
 from pdgsim.studies.funnel_figures import write_funnel_figures
@@ -107,10 +111,14 @@ def _write_plots(args: argparse.Namespace, write: Callable[[], list[Path]]) -> l
 def decay_study(args: argparse.Namespace, plan, scenario) -> int:
     """``--decay``: the decay check and the flights from the worst boundary points."""
     sf, dc = plan_decay_check(scenario, plan, samples_per_node=args.samples, seed=args.seed)
-    flights = decay_flights(scenario, plan, sf, dc, duration=1.0)
+    limits = bool(getattr(scenario.extra.get("control"), "rate_limits", False))
+    flights = decay_flights(scenario, plan, sf, dc, duration=1.0, rate_limits=limits)
+    rc = plan_rate_check(scenario, plan, samples_per_node=args.samples, seed=args.seed)
     print(f"decay check (3.43) of {args.plan} (N = {len(plan.t)}, {args.samples} boundary "
           f"samples per node + search, alpha = {dc.alpha:g})")
     print(f"  {describe_decay(dc)}")
+    if rc is not None:
+        print(f"  rate limits (3.17) for the law in the funnel: {describe_rates(rc)}")
     print("  node   t (s)   max Vdot+aV   max Vdot   flight from t (s)   its max V (1 s)")
     for fl in flights:
         print(f"  {fl.node:4d} {dc.t_worst[fl.node]:7.2f} {fl.vdot + dc.alpha:+13.4f} "
@@ -118,6 +126,9 @@ def decay_study(args: argparse.Namespace, plan, scenario) -> int:
     left = [fl.node for fl in flights if fl.left]
     print(f"  flights leaving the funnel (V > 1 + {LEAVE_TOL:g}): {len(left)} / {len(flights)} "
           f"(node windows with V̇ > 0: {int(np.sum(dc.vdot > 0))})")
+    if limits:
+        print(f"  flights with the (3.17) rate limiter (control.rate_limits = true): rate-limited "
+              f"updates {sum(fl.rate_limited for fl in flights)} over all starts")
     if args.plots:
         def write() -> list[Path]:
             out = Path(args.plots)
@@ -131,9 +142,11 @@ def decay_study(args: argparse.Namespace, plan, scenario) -> int:
         Path(args.json).write_text(json.dumps({
             "plan": args.plan, "alpha": dc.alpha, "samples_per_node": args.samples,
             "worst_decay": dc.worst_decay, "worst_vdot": dc.worst_vdot,
-            "invariant": dc.invariant,
+            "invariant": dc.invariant, "rate_limits": limits,
+            "rate_check_worst": None if rc is None else rc.worst,
             "nodes": [{"node": fl.node, "t": float(dc.t_worst[fl.node]), "vdot": fl.vdot,
-                       "flight_max_V": float(fl.V.max()), "left": fl.left}
+                       "flight_max_V": float(fl.V.max()), "left": fl.left,
+                       "rate_limited_updates": fl.rate_limited}
                       for fl in flights]}, indent=1))
         print(f"json: {args.json}")
     return 0

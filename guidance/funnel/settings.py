@@ -1,8 +1,10 @@
 """Settings of the funnel synthesis (thesis §3.5 and §4.2): the ``[funnel]`` scenario table.
 
-Defaults are the thesis values: α = 0.05, κ_tol = 0.5, h = 15, ζ_min = 0.6, N_s = 100 samples per
-node, w_Q = 15 (balanced objective (3.82)), λ_w = 0.01 (robust condition (3.86)), and the
-deviation bounds of eq. (4.3).
+Defaults are the thesis values: α = 0.05, κ_tol = 0.5, h = 15, ζ_min = 0.6, w_Q = 15 (balanced
+objective (3.82)), λ_w = 0.01 (robust condition (3.86)), and the deviation bounds of eq. (4.3),
+except N_s = 2000 samples per node (the thesis's 100 under-estimate γ 1.8x, and the decay check
+that certifies the default funnel samples as many) and the validity ``"decay"`` (issue 9: the
+default funnel is the largest one found that is invariant on the nonlinear model).
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ SOLVERS = ("clarabel", "scs")
 #: Accepted values of :attr:`FunnelSettings.multipliers` (:mod:`guidance.funnel.multipliers`).
 MULTIPLIERS = MULTIPLIER_KINDS
 #: Accepted values of :attr:`FunnelSettings.validity`.
-VALIDITY = ("lipschitz", "decay")
+VALIDITY = ("decay", "lipschitz")
+#: Accepted values of :attr:`FunnelSettings.rate_limits`.
+RATE_LIMITS = ("check", "scale")
 
 
 @dataclass(frozen=True)
@@ -39,14 +43,27 @@ class FunnelSettings:
         of §4.2.1 (m, v, Θ, ω), each bounded by the inputs of its own channels; ``"single"`` the
         thesis multiplier (3.67), one γ for all channels against all inputs.
     validity : str
-        What makes an iterate of Algorithm 1 acceptable. ``"lipschitz"`` (default): γ re-sampled
-        on the new funnel with its own gain does not exceed the γ used, so the multiplier (3.67)
-        covers the funnel (damped γ steps until it does, :mod:`guidance.funnel.synthesis`).
-        ``"decay"``: the decay condition (3.43) itself, checked on the nonlinear model on the
-        funnel boundary (:mod:`guidance.funnel.decay`); γ = c γ̂ with γ̂ sampled on the γ = 0
-        funnel and the smallest c found by bisection over ``max_iterations`` solves. Both
-        rest on sampling; the second drops the sector bound's worst case and gives a larger
-        funnel (thesis case: r 32-37 m against 20-23 m).
+        What makes an iterate of Algorithm 1 acceptable. ``"decay"`` (default): the decay
+        condition (3.43) itself, checked on the nonlinear model on the funnel boundary
+        (:mod:`guidance.funnel.decay`); γ = c γ̂ with γ̂ sampled on the γ = 0 funnel and the
+        smallest c found by bisection over ``max_iterations`` solves. ``"lipschitz"``: γ
+        re-sampled on the new funnel with its own gain does not exceed the γ used, so the
+        multiplier (3.67) covers the funnel (damped γ steps until it does,
+        :mod:`guidance.funnel.synthesis`). Both rest on sampling and both funnels meet the
+        decay check on the thesis case; the first drops the sector bound's worst case and gives
+        the larger funnel (thesis case: r 32-37 m against 20-23 m).
+    window_refine : bool
+        Validity ``"decay"``: after the bisection of c, one more solve with c per node window:
+        the largest failing c where that funnel met the checks in the window and both
+        neighbours, the smallest passing c elsewhere (kept when it passes the checks).
+    rate_limits : str
+        The rate limits (3.17) of the scenario for the law in the funnel
+        (:mod:`guidance.funnel.rates`): ``"check"`` (default) checked and reported in the
+        certificate line; ``"scale"``: the funnel returned is the largest β (Q, Y), β ≤ 1, inside
+        which the law's command keeps them at the sampled points (the same gain and LMI
+        certificate; a rate limiter never acts inside it, so the guarantee holds on rate-limited
+        actuators). On the thesis case the law exceeds (3.17) near t_f by up to 4.8x (N = 30),
+        and "scale" leaves β ≈ 0.006 at N = 5 (entry x 0.075).
     alpha : float
         Decay rate α of eq. (3.43).
     kappa_tol : float
@@ -56,7 +73,12 @@ class FunnelSettings:
     zeta_min : float
         Minimum contraction factor ζ_min of (3.80).
     samples_per_node : int
-        N_s of the spatio-temporal sampling (3.72), per node.
+        N_s of the spatio-temporal sampling (3.72) and of the decay check of every search
+        iterate, per node (the final funnel's checks use 4 N_s fresh samples).
+    search_tol : float
+        Clarabel tolerance (gap and feasibility) of the solves of the search (validity
+        ``"decay"``). The funnel returned is certified by the independent LMI check; when its
+        point misses the certificate it is solved again at 1e-8 (the final solve's tolerance).
     gamma_refine_rounds : int
         Rounds of local search on the sampled maxima of (3.70) (0: sampling (3.72) only). On the
         thesis case 8 rounds raise γ by 15-35 % over 2000 samples per node, more than 4x the
@@ -94,12 +116,15 @@ class FunnelSettings:
 
     variant: str = "original"
     multipliers: str = "channels"
-    validity: str = "lipschitz"
+    validity: str = "decay"
     alpha: float = 0.05
     kappa_tol: float = 0.5
     width: float = 15.0
     zeta_min: float = 0.6
-    samples_per_node: int = 100
+    samples_per_node: int = 2000
+    search_tol: float = 1.0e-6
+    window_refine: bool = False
+    rate_limits: str = "check"
     gamma_refine_rounds: int = 8
     max_iterations: int = 3
     w_q0: float = 1.0
@@ -132,6 +157,7 @@ RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "funnel.width": (0.0, None, True),
     "funnel.zeta_min": (0.0, 1.0, True),
     "funnel.samples_per_node": (1, 1_000_000, False),
+    "funnel.search_tol": (1.0e-10, 1.0e-3, False),
     "funnel.gamma_refine_rounds": (0, 1000, False),
     "funnel.max_iterations": (0, 1000, False),
     "funnel.w_q0": (0.0, None, True),

@@ -21,7 +21,14 @@
    γ of the converged iteration and the scenario's disturbance bounds.
 5. Certificate: every LMI re-assembled and checked (:mod:`guidance.funnel.certificate`), γ
    re-estimated on the final funnel with the final K (a posteriori ratio reported), and the
-   decay condition (3.43) checked on the nonlinear model on fresh boundary samples.
+   decay condition (3.43) checked on the nonlinear model on fresh boundary samples (validity
+   ``"decay"``, the default: the largest funnel of the search that passes both on fresh
+   samples, else the next larger c).
+6. Rate limits (3.17): the law's command rate in the funnel is checked and reported
+   (:mod:`guidance.funnel.rates`); with ``settings.rate_limits = "scale"`` the funnel is
+   scaled to β (Q, Y), the same gain and LMI certificate, until the law keeps them, and checked
+   again (certificate, decay, rates): a rate limiter then never acts inside it. On the thesis
+   case that needs β ≈ 0.006 at N = 5 (entry × 0.075), so it is not the default.
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ from guidance.funnel.feasible import feasible_ellipsoids, speed_bounds
 from guidance.funnel.lipschitz import estimate_gamma
 from guidance.funnel.lmi import FunnelInfeasible, FunnelSDP, FunnelSolveFailed, SDPSolution
 from guidance.funnel.multipliers import Multipliers, make_multipliers
+from guidance.funnel.rates import RateCheck, rate_check, rate_scale
 from guidance.funnel.reference import DenseReference, dense_reference
 from guidance.funnel.scaling import Scaling, scaling_from_bounds
 from guidance.funnel.settings import FunnelSettings
@@ -102,6 +110,32 @@ class FunnelResult:
     variant: str
     multipliers: tuple[str, ...] = ("all",)
     timings: dict = field(default_factory=dict)
+    validity: str = "lipschitz"
+    rates: RateCheck | None = None
+
+    @property
+    def invariant(self) -> bool:
+        """Both certificates hold: the LMIs pass their independent check, and the decay condition
+        (3.43) holds on the nonlinear model at every boundary point of the fresh check."""
+        return bool(self.certificate.passed and self.decay.worst_decay <= 0.0)
+
+    def guarantee(self) -> str:
+        """One line: which certificate the funnel carries, and its margins (plan file, summary)."""
+        lmi = (f"LMI certificate {'passed' if self.certificate.passed else 'FAILED'} (worst "
+               f"rescaled eigenvalue {self.certificate.worst_margin:+.1e})")
+        holds = "holds" if self.decay.worst_decay <= 0 else "VIOLATED"
+        dec = (f"decay (3.43) on the nonlinear model {holds} at {self.decay.samples} boundary "
+               f"samples + search (max V̇ + αV {self.decay.worst_decay:+.3f} 1/s, "
+               f"α = {self.alpha:g})")
+        head = "INVARIANT" if self.invariant else "NOT INVARIANT"
+        if self.rates is None:
+            rate = "no rate limits (3.17) in the scenario"
+        else:
+            rate = (f"rate limits (3.17) {'kept' if self.rates.holds else 'EXCEEDED'} by the law "
+                    f"in the funnel (max rate / limit {self.rates.worst:.3f}: "
+                    + ("a rate limiter does not act inside it)" if self.rates.holds else
+                       "the guarantee does not cover rate-limited actuators)"))
+        return f"{head}: validity {self.validity}; {lmi}; {dec}; {rate}"
 
     def entry_projection(self) -> np.ndarray:
         """Half-widths sqrt(Q_ii) of the funnel entry ε_Q(t_0), physical units (eq. 4.4)."""
@@ -112,6 +146,11 @@ class FunnelResult:
 #: γ' = 1.02 √(γ γ_post) lies 1.02² - 1 ≈ 4 % above the γ re-sampled on its funnel, so it is
 #: reached from the valid side.
 GAMMA_STEP_MARGIN = 1.02
+#: Target of the rate scaling on the search's samples (the fresh check has 4x as many, and a
+#: sampled maximum is a lower bound).
+RATE_TARGET = 0.97
+#: Clarabel tolerance of a full-accuracy solve (:meth:`FunnelSDP.solve`'s default).
+FINAL_TOL = 1.0e-8
 
 
 def fill_ratio(Q: np.ndarray, Q_bound: np.ndarray) -> float:
@@ -274,22 +313,38 @@ def synthesize_funnel(
         rows.append(row)
         say(format_iteration(row))
 
+    def rates(sol: SDPSolution, samples: int, stream: int) -> RateCheck | None:
+        """The rate limits (3.17) for the law in the funnel, or None without rate limits."""
+        if constraints.throttle_rate_max is None and constraints.gimbal_rate_max_deg is None:
+            return None
+        tr = time.perf_counter()
+        thr = constraints.throttle_rate_max or math.inf
+        gim = math.radians(constraints.gimbal_rate_max_deg or math.inf)
+        rc = rate_check(ref, sol.Q, sol.Y, scaling, p, thr, gim, samples,
+                        np.random.default_rng([seed, stream]), input_mask=mask)
+        timings["rate_check_s"] = timings.get("rate_check_s", 0.0) + time.perf_counter() - tr
+        return rc
+
     inner = s.inner_solver
     gamma = np.zeros((N, len(mult.E)))
     say("funnel: iteration 0 (gamma = 0, channel-free LMIs) ...")
     sdp0 = FunnelSDP(t, Ah, Bh, Rh, None, s.alpha, objective=objective, w_q0=s.w_q0,
                      w_q=s.w_q, margin=s.lmi_margin, speed_bound=v_bound)
-    sol = sdp0.solve(gamma, Qmax_h, solver=inner)
+    sol = sdp0.solve(gamma, Qmax_h, solver=inner, tol=s.search_tol)
+    timings["sdp_gamma0_s"] = sol.solve_time_s
     record(0, sol, fill_ratio(sol.Q[0], Qmax_h[0]), gamma, 0.0, sdp0.size)
     cert_mult, final_sdp = mult, sdp
+    candidates, c_used = [], None
     if s.max_iterations == 0:
         say("funnel: max_iterations = 0: returning the gamma = 0 funnel (step 2 of Algorithm 1, "
             "the linearisation's); the nonlinear channels are not accounted for")
         last, valid, converged, Qb = sol, False, False, sol.Q
         cert_mult, final_sdp = None, sdp0
     elif s.validity == "decay":
-        last, gamma, converged = _decay_search(
-            sdp, sol, Qmax_h, ref, A, B, scaling, mult, p, mask, s, seed, inner, say, record)
+        candidates, converged = _decay_search(
+            sdp, sol, Qmax_h, ref, A, B, scaling, mult, p, mask, s, seed, inner, say, record,
+            timings)
+        last, gamma, c_used = candidates[0]
         Qb = sol.Q
         if last is sol:  # the γ = 0 funnel met the check: its LMIs are the channel-free ones
             cert_mult, final_sdp = None, sdp0
@@ -329,34 +384,95 @@ def synthesize_funnel(
         final = sdp.solve(gamma, Qmax_h, solver="clarabel")
         record(len(rows), final, fill_ratio(final.Q[0], Qb[0]), gamma, 0.0)
 
-    tc = time.perf_counter()
-
-    def certify(sol: SDPSolution) -> tuple[SDPSolution, Certificate]:
+    def certify(sol: SDPSolution, gamma: np.ndarray) -> tuple[SDPSolution, Certificate]:
         sol = _shrink_into_bounds(sol, Qmax_h, Rh, v_bound, say)
         mats = lmi_matrices(t, sol, gamma, Ah, Bh, Rh, Qmax_h, cert_mult, s.alpha,
                             disturbance=dist, lambda_w=s.lambda_w, speed_bound=v_bound)
         return sol, check_certificate(mats, s.certificate_tol)
 
-    final, cert = certify(final)
-    # An interior-point point that stops at reduced accuracy ("AlmostSolved", seen on short
-    # references) can miss the certificate by its residual: solve again with the solver's
-    # other settings and keep the first point that passes.
-    for attempt in final_sdp.clarabel_attempts[1:]:
-        if cert.passed:
-            break
-        say(f"funnel: certificate missed by {cert.worst_margin:.2e} ({cert.worst_constraint}); "
-            f"solving the final SDP again with clarabel settings {attempt[0]!r} ...")
+    def certified(sol: SDPSolution, gamma: np.ndarray) -> tuple[SDPSolution, Certificate]:
+        """The LMI certificate of ``sol``; re-solved with the other settings when it misses."""
+        tc = time.perf_counter()
+        sol, cert = certify(sol, gamma)
+        # An interior-point point that stops at reduced accuracy ("AlmostSolved", seen on short
+        # references, or a search solve at ``search_tol``) can miss the certificate by its
+        # residual: solve again at full accuracy, with the solver's settings in turn, and keep
+        # the first point that passes.
+        # (at search_tol = 1e-8 the first setting is the solve just made)
+        first = 0 if s.search_tol > FINAL_TOL else 1
+        for attempt in final_sdp.clarabel_attempts[first:]:
+            if cert.passed:
+                break
+            say(f"funnel: certificate missed by {cert.worst_margin:.2e} "
+                f"({cert.worst_constraint}); solving the SDP again at full accuracy with "
+                f"clarabel settings {attempt[0]!r} ...")
+            try:
+                resolved = final_sdp.solve(gamma, Qmax_h, attempts=(attempt,))
+                timings["sdp_resolve_s"] = (timings.get("sdp_resolve_s", 0.0)
+                                            + resolved.solve_time_s)
+                retry, retry_cert = certify(resolved, gamma)
+            except (FunnelSolveFailed, FunnelInfeasible) as exc:
+                say(f"funnel: {exc}")
+                continue
+            if retry_cert.passed or retry_cert.worst_margin > cert.worst_margin:
+                sol, cert = retry, retry_cert
+        timings["certificate_s"] = timings.get("certificate_s", 0.0) + time.perf_counter() - tc
+        say(f"funnel: certificate {'PASSED' if cert.passed else 'FAILED'}: worst rescaled "
+            f"eigenvalue margin {cert.worst_margin:.3e} ({cert.worst_constraint}) over "
+            f"{len(cert.margins)} matrices")
+        return sol, cert
+
+    def fresh_decay(sol: SDPSolution) -> DecayCheck:
+        td = time.perf_counter()
+        dc = decay_check(ref, sol.Q, sol.Y, scaling, p, s.alpha, 4 * s.samples_per_node,
+                         np.random.default_rng([seed, 10_001]), input_mask=mask)
+        timings["decay_check_s"] = timings.get("decay_check_s", 0.0) + time.perf_counter() - td
+        say(f"funnel: decay check (3.43) on the nonlinear model ({4 * s.samples_per_node} fresh "
+            f"boundary samples per node + search): {describe_decay(dc)}")
+        return dc
+
+    def fresh_rates(sol: SDPSolution) -> RateCheck | None:
+        rc = rates(sol, 4 * s.samples_per_node, 10_002)
+        if rc is not None:
+            say(f"funnel: rate limits (3.17) for the law in the funnel ({4 * s.samples_per_node} "
+                f"fresh samples per node + search): {describe_rates(rc)}")
+        return rc
+
+    final, cert = certified(final, gamma)
+    decay = fresh_decay(final)
+    rcheck = fresh_rates(final)
+    if s.validity == "decay" and s.variant != "robust" and s.max_iterations > 0:
+        # The funnel returned must pass both checks on fresh samples: where the largest one
+        # that met the search's check misses one, fall back to the next larger c.
+        for sol_c, gamma_c, c_c in candidates[1:]:
+            if cert.passed and decay.worst_decay <= 0.0:
+                break
+            say(f"funnel: c = {c_used} misses the fresh checks; trying c = {c_c}")
+            final, cert = certified(sol_c, gamma_c)
+            decay = fresh_decay(final)
+            rcheck = fresh_rates(final)
+            gamma, c_used = gamma_c, c_c
+    beta = 1.0
+    if (rcheck is not None and not rcheck.holds and s.rate_limits == "scale"
+            and s.max_iterations > 0):
+        # (3.17) for the law in the funnel: the largest β (Q, Y) inside which it keeps them
+        tr = time.perf_counter()
+
+        def scaled_check(b: float) -> RateCheck:
+            return rates(_scaled(final, b), s.samples_per_node, 5)
+
+        ref_ratio = scaled_check(1e-12).worst
         try:
-            retry, retry_cert = certify(final_sdp.solve(gamma, Qmax_h, attempts=(attempt,)))
-        except (FunnelSolveFailed, FunnelInfeasible) as exc:
-            say(f"funnel: {exc}")
-            continue
-        if retry_cert.passed or retry_cert.worst_margin > cert.worst_margin:
-            final, cert = retry, retry_cert
-    timings["certificate_s"] = time.perf_counter() - tc
-    say(f"funnel: certificate {'PASSED' if cert.passed else 'FAILED'}: worst rescaled eigenvalue "
-        f"margin {cert.worst_margin:.3e} ({cert.worst_constraint}) over {len(cert.margins)} "
-        "matrices")
+            beta, _ = rate_scale(scaled_check, ref_ratio, target=RATE_TARGET)
+        except ValueError as exc:
+            say(f"funnel: rate limits (3.17): {exc}; the funnel is returned unscaled")
+        else:
+            say(f"funnel: rate limits (3.17): scaling (Q, Y) by beta = {beta:.4f} (entry x "
+                f"{math.sqrt(beta):.3f}) so the law keeps them in the funnel ...")
+            final, cert = certified(_scaled(final, beta), gamma)
+            decay = fresh_decay(final)
+            rcheck = fresh_rates(final)
+        timings["rate_scaling_s"] = time.perf_counter() - tr
     Q, Y, K = physical_funnel(final, scaling, mask)
     tp = time.perf_counter()
     post = estimate_gamma(ref, final.Q, final.Y, A, B, scaling, mult, p, 4 * s.samples_per_node,
@@ -371,21 +487,23 @@ def synthesize_funnel(
         ratio = math.inf
         say(f"funnel: a-posteriori gamma on the final funnel ({4 * s.samples_per_node} fresh "
             f"samples per node): max {post.max():.3g} (gamma used: 0)")
-    td = time.perf_counter()
-    decay = decay_check(ref, final.Q, final.Y, scaling, p, s.alpha, 4 * s.samples_per_node,
-                        np.random.default_rng([seed, 10_001]), input_mask=mask)
-    timings["decay_check_s"] = time.perf_counter() - td
     if s.validity == "decay":
         # the verdicts on the funnel returned: γ covers it? (3.43) at fresh boundary points?
         valid = bool(ratio <= 1.0)
-        converged = converged and decay.worst_decay <= 0.0
-    say(f"funnel: decay check (3.43) on the nonlinear model ({4 * s.samples_per_node} fresh "
-        f"boundary samples per node + search): {describe_decay(decay)}")
+        converged = converged and decay.worst_decay <= 0.0 and cert.passed
+    if s.max_iterations == 0:
+        validity = "none"
+    elif s.validity == "decay":
+        validity = f"decay (c = {c_used})"
+    else:
+        validity = "lipschitz"
+    if beta < 1.0:
+        validity += f", scaled by beta = {beta:.4g} for the rate limits (3.17)"
     return FunnelResult(
         Q=Q, Y=Y, K=K, alpha=s.alpha, gamma=gamma, Q_max=q_max, R_max=r_max, iterations=rows,
         converged=converged, gamma_valid=valid, certificate=cert, gamma_posterior=post,
         decay=decay, time_s=time.perf_counter() - t_start, variant=s.variant,
-        multipliers=mult.outputs, timings=timings)
+        multipliers=mult.outputs, timings=timings, validity=validity, rates=rcheck)
 
 
 def describe_decay(dc: DecayCheck) -> str:
@@ -396,6 +514,15 @@ def describe_decay(dc: DecayCheck) -> str:
                "NOT invariant: V̇ > 0 at boundary points found")
     return (f"max V̇ + αV = {dc.worst_decay:+.3f} 1/s, V̇ = {dc.worst_vdot:+.3f} at "
             f"t = {dc.t_worst[i]:.2f} s; {verdict}")
+
+
+def describe_rates(rc: RateCheck) -> str:
+    """One line on a rate check: the largest command rate of the law against (3.17)."""
+    verdict = ("the law keeps (3.17) at every point found: rate-limited actuators do not act "
+               "inside the funnel" if rc.holds else "(3.17) EXCEEDED at points found")
+    i = int(np.argmax(np.maximum(rc.throttle, rc.gimbal)))
+    return (f"max |dF_z/dt| / limit {rc.throttle.max():.3f}, max gimbal rate / limit "
+            f"{rc.gimbal.max():.3f} (t = {rc.t_worst[i]:.2f} s); {verdict}")
 
 
 def _lipschitz_iteration(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray,
@@ -488,8 +615,8 @@ def _lipschitz_iteration(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray,
 def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: DenseReference,
                   A: np.ndarray, B: np.ndarray, scaling: Scaling, mult: Multipliers,
                   p: ModelParams, mask: np.ndarray, s: FunnelSettings, seed: int, inner: str,
-                  say: Callable[[str], None],
-                  record: Callable) -> tuple[SDPSolution, np.ndarray, bool]:
+                  say: Callable[[str], None], record: Callable,
+                  timings: dict | None = None) -> tuple[list, bool]:
     """Validity ``"decay"``: the smallest multiple c γ̂ of the sampled γ whose funnel meets (3.43).
 
     γ̂ is the Lipschitz estimate (3.72) on the region of Algorithm 1, the γ = 0 funnel with its
@@ -502,18 +629,26 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
 
     Returns
     -------
-    (sol, gamma, found) : the funnel of the smallest c that met the check and its γ (``sol0``
-    and zeros when the γ = 0 funnel meets it); when none did, the one closest to meeting it
-    (the smallest max V̇ + αV among the solves with status Solved, else among all), found False
+    (candidates, found) : ``found``: the funnels that met the check, as (sol, γ, label of c),
+    smallest c (largest funnel) first (``sol0``, zeros and "0" when the γ = 0 funnel meets it;
+    with ``settings.window_refine`` the per-window c, ordered by its mean); when none
+    did, one entry: the funnel closest to meeting it (the smallest max V̇ + αV among the solves
+    with status Solved, else among all)
     """
-    def check(sol: SDPSolution) -> DecayCheck:
-        return decay_check(ref, sol.Q, sol.Y, scaling, p, s.alpha, s.samples_per_node,
-                           np.random.default_rng([seed, 2]), input_mask=mask)
+    timings = {} if timings is None else timings
 
-    dc = check(sol0)
+    def check(sol: SDPSolution) -> tuple[DecayCheck, bool]:
+        tc = time.perf_counter()
+        dc = decay_check(ref, sol.Q, sol.Y, scaling, p, s.alpha, s.samples_per_node,
+                         np.random.default_rng([seed, 2]), input_mask=mask)
+        timings["decay_search_s"] = timings.get("decay_search_s", 0.0) + time.perf_counter() - tc
+        node_ok = dc.vdot + dc.alpha <= 0.0
+        return dc, bool(np.all(node_ok)), node_ok
+
+    dc, ok, _ = check(sol0)
     say(f"funnel: iteration 0: decay check: {describe_decay(dc)}")
-    if dc.worst_decay <= 0.0:
-        return sol0, np.zeros((len(sol0.Q), len(mult.E))), True
+    if ok:
+        return [(sol0, np.zeros((len(sol0.Q), len(mult.E))), "0")], True
     tg = time.perf_counter()
     say(f"funnel: sampling gamma on the gamma = 0 funnel ({s.samples_per_node} samples x "
         f"{len(sol0.Q)} nodes) ...")
@@ -521,36 +656,73 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
                            np.random.default_rng([seed, 1]), input_mask=mask,
                            refine_rounds=s.gamma_refine_rounds).gamma
     g_time = time.perf_counter() - tg
-    lo, hi, c = 0.0, math.inf, 0.5
-    best = None
-    tried: list[tuple[bool, float, SDPSolution, np.ndarray]] = []
+    timings["gamma_sampling_s"] = timings.get("gamma_sampling_s", 0.0) + g_time
+    lo, hi, c, lo_ok = 0.0, math.inf, 0.5, None
+    passed: list[tuple[float, SDPSolution, np.ndarray]] = []
+    tried: list[tuple[bool, float, SDPSolution, np.ndarray, float]] = []
     for it in range(1, s.max_iterations + 1):
         say(f"funnel: iteration {it}: gamma = {c:.4g} x sampled, solving SDP ...")
         try:
-            sol = sdp.solve(c * g_hat, Qmax_h, solver=inner)
+            sol = sdp.solve(c * g_hat, Qmax_h, solver=inner, tol=s.search_tol)
         except (FunnelSolveFailed, FunnelInfeasible) as exc:
             if not tried:
                 raise
             say(f"funnel: iteration {it}: {exc}; keeping the iterations before")
             break
+        timings["sdp_search_s"] = timings.get("sdp_search_s", 0.0) + sol.solve_time_s
         tc = time.perf_counter()
-        dc = check(sol)
+        dc, ok, node_ok = check(sol)
         record(it, sol, fill_ratio(sol.Q[0], sol0.Q[0]), c * g_hat,
                g_time + time.perf_counter() - tc)
         g_time = 0.0
         say(f"funnel: iteration {it}: decay check: {describe_decay(dc)}")
-        tried.append((sol.status == "Solved", dc.worst_decay, sol, c * g_hat))
-        if dc.worst_decay <= 0.0:
-            best, hi = (sol, c * g_hat), c
+        tried.append((sol.status == "Solved", dc.worst_decay, sol, c * g_hat, c))
+        if ok:
+            passed.append((c, sol, c * g_hat, f"{c:.4g}"))
+            hi = c
         else:
-            lo = c
+            lo, lo_ok = c, node_ok
         c = 0.5 * (lo + hi) if math.isfinite(hi) else 2.0 * c
-    if best is not None:
-        return *best, True
-    _clean, worst, sol, gamma = min(tried, key=lambda r: (not r[0], r[1]))
+    if s.window_refine and passed and lo > 0.0:
+        # per node window: c_lo where the c_lo funnel met the checks in the window and in both
+        # neighbours (γ of node i enters the intervals beside it), c_hi elsewhere. A smaller γ
+        # only relaxes the LMIs, so the entry is at least that of c_hi.
+        ok_nb = lo_ok.copy()
+        ok_nb[1:] &= lo_ok[:-1]
+        ok_nb[:-1] &= lo_ok[1:]
+        c_node = np.where(ok_nb, lo, hi)
+        if np.any(ok_nb):
+            say(f"funnel: window refinement: c = {lo:.4g} at {int(ok_nb.sum())} of "
+                f"{len(ok_nb)} nodes, {hi:.4g} elsewhere, solving SDP ...")
+            try:
+                sol = sdp.solve(c_node[:, None] * g_hat, Qmax_h, solver=inner, tol=s.search_tol)
+            except (FunnelSolveFailed, FunnelInfeasible) as exc:
+                say(f"funnel: window refinement: {exc}; keeping c = {hi:.4g}")
+            else:
+                timings["sdp_search_s"] = timings.get("sdp_search_s", 0.0) + sol.solve_time_s
+                dc, ok, _ = check(sol)
+                record(len(tried) + 1, sol, fill_ratio(sol.Q[0], sol0.Q[0]),
+                       c_node[:, None] * g_hat, 0.0)
+                say(f"funnel: window refinement: decay check: {describe_decay(dc)}")
+                if ok:
+                    label = (f"{lo:.4g} at {int(ok_nb.sum())} nodes, {hi:.4g} at "
+                             f"{int((~ok_nb).sum())}")
+                    passed.append((float(c_node.mean()), sol, c_node[:, None] * g_hat, label))
+    if passed:
+        return [(sol, gamma, label) for _c, sol, gamma, label in
+                sorted(passed, key=lambda r: r[0])], True
+    _clean, worst, sol, gamma, c = min(tried, key=lambda r: (not r[0], r[1]))
     say(f"funnel: WARNING: no funnel met the decay check; returning the closest (max V̇ + αV "
         f"{worst:+.3f})")
-    return sol, gamma, False
+    return [(sol, gamma, f"{c:.4g}")], False
+
+
+def _scaled(sol: SDPSolution, beta: float) -> SDPSolution:
+    """β (Q, Y, ν, τ, s): the same gain, the same signs of the homogeneous LMIs and cones."""
+    import dataclasses
+
+    return dataclasses.replace(sol, Q=beta * sol.Q, Y=beta * sol.Y, nu=beta * sol.nu,
+                               tau=beta * sol.tau, s=beta * sol.s)
 
 
 def _shrink_into_bounds(sol: SDPSolution, q_max: np.ndarray, r_max: np.ndarray,

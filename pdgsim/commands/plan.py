@@ -4,7 +4,10 @@ Runs SCvx (thesis §3.4) on the scenario, writes the plan file of DESIGN.md and 
 summary: status, iterations, t_f, final mass, solve time. Exit 1 and no plan file when SCvx did
 not converge, the message saying why (infeasible subproblem, iteration limit, ...); exit 2 on
 bad input. With ``--funnel`` the funnel is synthesised around the converged plan
-(:func:`pdgsim.funnelplan.add_funnel`) before saving.
+(:func:`pdgsim.funnelplan.add_funnel`) before saving; the reference is then planned with the
+``[planner]`` margins of :data:`pdgsim.funnelplan.FUNNEL_PLANNER_MARGINS` wherever the scenario
+and ``--set`` leave them unset (room for the feedback; printed, and stored in the plan's resolved
+scenario), and the summary says which certificate the funnel carries.
 """
 
 from __future__ import annotations
@@ -36,7 +39,19 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if not out.parent.exists():
         raise BadInput(f"--out: {args.out}: directory {out.parent} does not exist")
-    scenario = load_scenario(args.scenario, args.overrides)
+    margins = []
+    if args.funnel:
+        from pdgsim.funnelplan import funnel_margin_overrides
+
+        # room for the feedback: planner margins unless the scenario or --set gives them
+        margins = funnel_margin_overrides(args.scenario, args.overrides)
+    scenario = load_scenario(args.scenario, [*margins, *args.overrides])
+    if margins:
+        p = scenario.planner
+        print(f"planner margins for the funnel feedback (--funnel default; set planner.*_margin "
+              f"to change): speed {p.speed_margin:g}, throttle rate {p.throttle_rate_margin:g}, "
+              f"gimbal rate {p.gimbal_rate_margin:g} (planned to (1 - margin) x limit; the "
+              "funnel, checks and plants keep the limits); stored in the plan's scenario")
     plan, result = solve_scenario(scenario)
     last = result.history[-1] if result.history else None
     if not plan.converged:
@@ -64,5 +79,6 @@ def run(args: argparse.Namespace) -> int:
     )
     if plan.has_funnel:
         print(f"funnel: alpha = {plan.alpha:.4g}, synthesis time = {plan.funnel_time_s:.3f} s")
+        print(f"funnel certificate: {plan.funnel_certificate}")
     print(f"wrote {out}")
     return 0

@@ -33,6 +33,9 @@ class Plan:
     scenario : resolved scenario TOML
     Q : (N, 13, 13), Y : (N, 6, 13), K : (N, 6, 13) funnel (K_i = Y_i Q_i^-1), or None
     alpha : funnel decay rate;  gamma : (N,) Lipschitz estimates;  funnel_time_s : synthesis time
+    funnel_certificate : one line on the certificate the funnel carries (validity, LMI check,
+    decay condition (3.43) on the nonlinear model, their margins), or None
+    funnel_decay_margin : largest V̇ + αV found on the funnel boundary (≤ 0: (3.43) holds), or None
     """
 
     t: np.ndarray
@@ -48,13 +51,15 @@ class Plan:
     alpha: float | None = None
     gamma: np.ndarray | None = None
     funnel_time_s: float | None = None
+    funnel_certificate: str | None = None
+    funnel_decay_margin: float | None = None
 
     @property
     def has_funnel(self) -> bool:
         return self.Q is not None
 
 
-_FUNNEL = ("Q", "Y", "K", "alpha", "gamma", "funnel_time_s")
+_FUNNEL = ("Q", "Y", "K", "alpha", "gamma", "funnel_time_s", "funnel_decay_margin")
 
 
 def save_plan(plan: Plan, path: str | Path) -> None:
@@ -72,6 +77,8 @@ def save_plan(plan: Plan, path: str | Path) -> None:
         value = getattr(plan, name)
         if value is not None:
             arrays[name] = np.asarray(value, float)
+    if plan.funnel_certificate is not None:
+        arrays["funnel_certificate"] = np.str_(plan.funnel_certificate)
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez(tmp, **arrays)
@@ -111,7 +118,9 @@ def load_plan(path: str | Path) -> Plan:
     kwargs["iterations"] = int(kwargs["iterations"])
     kwargs["solve_time_s"] = float(kwargs["solve_time_s"])
     kwargs["scenario"] = str(kwargs["scenario"])
-    for key in ("alpha", "funnel_time_s"):
+    if "funnel_certificate" in kwargs:
+        kwargs["funnel_certificate"] = str(kwargs["funnel_certificate"])
+    for key in ("alpha", "funnel_time_s", "funnel_decay_margin"):
         if key in kwargs:
             kwargs[key] = float(kwargs[key])
     return Plan(**kwargs)

@@ -21,6 +21,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from guidance.funnel.decay import DecayCheck, boundary_state, decay_check
+from guidance.funnel.rates import RateCheck, rate_check
 from guidance.funnel.synthesis import FunnelProblem, funnel_problem
 from pdgsim.controllers.funnel import FunnelController
 from pdgsim.errors import BadInput
@@ -64,6 +65,7 @@ class DecayFlight:
     vdot: float
     t: np.ndarray
     V: np.ndarray
+    rate_limited: int = 0  # controller updates whose command the (3.17) limiter changed
 
     @property
     def left(self) -> bool:
@@ -107,33 +109,55 @@ def plan_decay_check(scenario: Scenario, plan: Plan, samples_per_node: int = 200
     return sf, check
 
 
+def plan_rate_check(scenario: Scenario, plan: Plan, samples_per_node: int = 2000,
+                    seed: int | None = None) -> RateCheck | None:
+    """The rate limits (3.17) for the law in the plan's funnel
+    (:func:`guidance.funnel.rates.rate_check`; stream ``[seed, 4]``), or None when the
+    scenario has no rate limits."""
+    c = scenario.constraints
+    if c.throttle_rate_max is None and c.gimbal_rate_max_deg is None:
+        return None
+    sf = scaled_funnel(scenario, plan)
+    fp = sf.problem
+    seed = scenario.seed if seed is None else seed
+    thr = c.throttle_rate_max or np.inf
+    gim = np.radians(c.gimbal_rate_max_deg or np.inf)
+    return rate_check(fp.ref, sf.Q_hat, sf.Y_hat, fp.scaling, fp.p, thr, gim, samples_per_node,
+                      np.random.default_rng([seed, 4]), input_mask=fp.mask)
+
+
 def fly_from(scenario: Scenario, plan: Plan, t0: float, x0: np.ndarray,
-             duration: float) -> tuple[np.ndarray, np.ndarray]:
-    """t and V(t) of the funnel controller (law (3.66), no rate limits) on the analytic plant,
-    started in state ``x0`` at time ``t0``, for ``duration`` s or up to t_f (the start sample
-    at least)."""
+             duration: float, rate_limits: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
+    """t, V(t) and the number of rate-limited updates of the funnel controller (law (3.66),
+    with the (3.17) limiter when ``rate_limits``) on the analytic plant, started in state ``x0``
+    at time ``t0``, for ``duration`` s or up to t_f (the start sample at least). An update whose
+    hold is cut short by the end of the flight is not counted as rate limited (the limiter
+    allows rate x hold, and the last hold before t_f can be arbitrarily short)."""
     plant = AnalyticPlant(scenario)
     plant.reset(x0, t0)
-    ctrl = FunnelController(plan, scenario, rate_limits=False)
+    ctrl = FunnelController(plan, scenario, rate_limits=rate_limits)
     period = 1.0 / scenario.sim.sample_rate_hz
     t_end = min(t0 + duration, float(plan.t[-1]))
-    ts, Vs = [], []
+    ts, Vs, limited = [], [], 0
     while True:
         up = ctrl.update(plant.t, plant.state())
         ts.append(plant.t)
         Vs.append(up.V)
+        # the last hold before t_f is shortened (the limiter's step is rate x hold): not counted
+        limited += bool(up.info.get("rate_limited", False)) and plant.t + period <= t_end + 1e-9
         if plant.t >= t_end - 1e-9:
             break
         plant.step(up.u, min(period, t_end - plant.t))
-    return np.array(ts), np.array(Vs, float)
+    return np.array(ts), np.array(Vs, float), limited
 
 
 def decay_flights(scenario: Scenario, plan: Plan, sf: ScaledFunnel, check: DecayCheck,
                   duration: float = 1.0, only_positive: bool = False,
-                  lead_steps: int = LEAD_STEPS) -> list[DecayFlight]:
+                  lead_steps: int = LEAD_STEPS, rate_limits: bool = False) -> list[DecayFlight]:
     """Flights from the boundary in the worst direction of every node window (or of those with
     V̇ > 0), the one with the largest V of the starts at t_worst - k LEAD_S, k ≤ ``lead_steps``
-    (module docstring).
+    (module docstring). ``rate_limits``: the controller applies the (3.17) limiter; each
+    flight counts the updates it changed.
 
     The flights track the controller's reference, which carries the plan's defects at the
     nodes (the end of an interval integrated from its node against the next node: 4e-5 m on
@@ -150,9 +174,10 @@ def decay_flights(scenario: Scenario, plan: Plan, sf: ScaledFunnel, check: Decay
             # η of the check about the controller's own reference (V = 1 exactly there)
             x0 = (sf.boundary_state(t0, check.s_worst[i]) - ref.x(np.array([t0]))[0]
                   + ref_law.x(np.array([t0]))[0])
-            runs.append(fly_from(scenario, plan, t0, x0, duration))
-        t, V = max(runs, key=lambda r: r[1].max())
-        out.append(DecayFlight(node=int(i), vdot=float(check.vdot[i]), t=t, V=V))
+            runs.append(fly_from(scenario, plan, t0, x0, duration, rate_limits))
+        t, V, _ = max(runs, key=lambda r: r[1].max())
+        out.append(DecayFlight(node=int(i), vdot=float(check.vdot[i]), t=t, V=V,
+                               rate_limited=sum(r[2] for r in runs)))
     return out
 
 
