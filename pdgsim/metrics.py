@@ -226,9 +226,10 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
     x_c = x[i]
     check = landing_check(x_c, np.asarray(scenario.target.position),
                           np.asarray(scenario.target.velocity))
-    # hold ends: the next control's time, the last one open (no control at all: a run that
-    # diverged at its first sample)
-    flight = flight_controls(np.append(t_u[1:], np.inf)[: len(t_u)], t[i],
+    # hold ends: the next control's time; the last one's ends with the last logged state after
+    # it (unknown: open); no control at all: a run that diverged at its first sample
+    last_end = float(t[-1]) if len(t_u) and t[-1] > t_u[-1] + 1e-9 else np.inf
+    flight = flight_controls(np.append(t_u[1:], last_end)[: len(t_u)], t[i],
                              log.events("engine_cut"))
     metrics: dict[str, Any] = {
         "file": log.path,
