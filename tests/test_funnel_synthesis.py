@@ -230,13 +230,14 @@ def test_unknown_validity_is_one_line_bad_input(capsys, tmp_path):
 
 @pytest.mark.slow
 def test_window_refinement_keeps_the_checks_and_never_shrinks_the_entry(small_case):
-    """``funnel.window_refine``: one more solve with c per node window after the bisection. A
-    smaller γ only relaxes the LMIs, so the entry volume (the objective, log det Q(t_0)) of the
-    funnel returned is at least the default's, and it carries the same two certificates."""
-    _scenario, plan, res = small_case
-    sc = load_scenario(SCENARIO, [*SMALL, "funnel.window_refine=true"])
-    ref = synthesize_for_plan(plan, sc, verbose=False)
+    """``funnel.window_refine`` (default): one more solve with c per node window after the
+    bisection. A smaller γ only relaxes the LMIs, so the entry volume (the objective,
+    log det Q(t_0)) of the default funnel is at least that of the bisection alone, and it carries
+    the same two certificates."""
+    _scenario, plan, ref = small_case
+    sc = load_scenario(SCENARIO, [*SMALL, "funnel.window_refine=false"])
+    res = synthesize_for_plan(plan, sc, verbose=False)
     assert ref.invariant and ref.certificate.passed and ref.decay.worst_decay <= 0.0
-    assert ref.validity.startswith("decay")
+    assert res.invariant and ref.validity.startswith("decay")
     assert len(ref.iterations) in (len(res.iterations), len(res.iterations) + 1)
     assert np.linalg.slogdet(ref.Q[0])[1] >= np.linalg.slogdet(res.Q[0])[1] - 1e-3

@@ -53,9 +53,12 @@ class FunnelSettings:
         decay check on the thesis case; the first drops the sector bound's worst case and gives
         the larger funnel (thesis case: r 32-37 m against 20-23 m).
     window_refine : bool
-        Validity ``"decay"``: after the bisection of c, one more solve with c per node window:
-        the largest failing c where that funnel met the checks in the window and both
-        neighbours, the smallest passing c elsewhere (kept when it passes the checks).
+        Validity ``"decay"`` (default true): after the bisection of c, one more solve with c per
+        node window: the largest failing c where that funnel met the checks in the window and
+        both neighbours, the smallest passing c elsewhere (kept when it passes the checks). On
+        the thesis case at N = 30 it raises the entry from 55 / 72 / 97 / 87 % of (4.4) to
+        60 / 77 / 98 / 87 % (r, v, Θ, ω) for one more solve; the decay margin falls from -0.015
+        to -0.005 1/s.
     rate_limits : str
         The rate limits (3.17) of the scenario for the law in the funnel
         (:mod:`guidance.funnel.rates`): ``"check"`` (default) checked and reported in the
@@ -123,7 +126,7 @@ class FunnelSettings:
     zeta_min: float = 0.6
     samples_per_node: int = 2000
     search_tol: float = 1.0e-6
-    window_refine: bool = False
+    window_refine: bool = True
     rate_limits: str = "check"
     gamma_refine_rounds: int = 8
     max_iterations: int = 3
