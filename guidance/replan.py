@@ -79,6 +79,11 @@ class ReplanProblem:
     def scaling(self):
         return self.base.scaling
 
+    @property
+    def guess(self) -> Trajectory | None:
+        """The warm start (the tail of the reference flown): SCvx closes out from it."""
+        return self.base.guess
+
     def dynamics(self, x, u):
         return self.base.dynamics(x, u)
 
