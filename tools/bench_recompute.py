@@ -20,28 +20,16 @@ from __future__ import annotations
 
 import argparse
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from pdgsim.controllers.recompute import RecomputeController
 from pdgsim.files.planfile import load_plan
-from pdgsim.files.scenario import _apply_override, from_dict
+from pdgsim.files.scenario import loads_scenario
 from pdgsim.runner import disturbance_for, run_rng, simulate
 from pdgsim.simulation.plants import make_plant
-
-#: Half-widths of the thesis's funnel entry, eq. (4.4) (mass, r, v, Θ in rad, ω).
-ENTRY_44 = np.concatenate([[99.98], [58.24, 58.36, 65.44], [9.31, 9.34, 8.56],
-                           np.radians([14.44, 14.44, 14.86]), [0.1224, 0.1226, 0.1065]])
-
-
-def entry_state(x_ref0: np.ndarray, seed: int, i: int) -> np.ndarray:
-    """A state drawn uniformly in the axis-aligned (4.4) ellipsoid about x̄(t0), run i."""
-    rng = np.random.default_rng([seed, i])
-    d = rng.standard_normal(13)
-    d /= np.linalg.norm(d)
-    return x_ref0 + ENTRY_44 * d * rng.uniform() ** (1.0 / 13)
+from pdgsim.studies.initial_states import draw_initial_state
 
 
 def stats(values) -> str:
@@ -102,14 +90,12 @@ def main() -> None:
     ap.add_argument("--plots", type=Path)
     args = ap.parse_args()
     plan = load_plan(args.plan)
-    raw = tomllib.loads(str(plan.scenario))
-    for item in ("disturbance.enabled=true", f'recompute.latency="{args.latency}"',
-                 f'recompute.multipliers="{args.multipliers}"'):
-        _apply_override(raw, item, "<bench>")
-    scenario = from_dict(raw, "<bench>")
+    scenario = loads_scenario(str(plan.scenario), "<bench>", [
+        "disturbance.enabled=true", f'recompute.latency="{args.latency}"',
+        f'recompute.multipliers="{args.multipliers}"', 'campaign.initial="thesis-entry"'])
     recs, walls = [], []
     for i in range(args.flights):
-        x0 = entry_state(plan.x[0], scenario.seed, i) if args.entry else plan.x[0]
+        x0 = draw_initial_state(scenario, plan, i) if args.entry else plan.x[0]
         dist_rng, plant_rng = run_rng(scenario.seed, i)
         dist = disturbance_for(scenario, plan, dist_rng)
         plant = make_plant("analytic", scenario, disturbance=dist, rng=plant_rng)
