@@ -76,7 +76,7 @@ def campaign(plan: Path, runs: int, workers: int, executor: str, work: Path) -> 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--plan", default="/work/wt/plans/thesis_funnel_N30.npz",
+    ap.add_argument("--plan", default="plan.npz",
                     help="N = 30 funnel plan of scenarios/thesis_funnel.toml")
     ap.add_argument("--runs", type=int, default=20, help="runs per scaling measurement")
     ap.add_argument("--repeat", type=int, default=3, help="repetitions of each measurement")

@@ -9,7 +9,7 @@ flights. With ``--plots DIR``: the references flown and the funnel projections (
 solved nodes) over the flight (thesis Figs. 4.113-4.124 style), and recomputation times against
 the period.
 
-    python tools/bench_recompute.py [--plan /work/wt/plans/thesis_funnel_N30.npz]
+    python tools/bench_recompute.py [--plan plan.npz]
         [--flights 1] [--latency zero] [--multipliers none] [--plots DIR]
 
 (This file stands in for the ``recompute`` section of tools/bench_controllers.py, which was not
@@ -82,7 +82,7 @@ def plots(ctrl: RecomputeController, times: np.ndarray, states: np.ndarray, out:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--plan", default="/work/wt/plans/thesis_funnel_N30.npz")
+    ap.add_argument("--plan", default="plan.npz")
     ap.add_argument("--flights", type=int, default=1)
     ap.add_argument("--latency", default="zero", choices=("zero", "measured"))
     ap.add_argument("--multipliers", default="none", choices=("none", "single", "channels"))

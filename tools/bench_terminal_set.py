@@ -1,6 +1,6 @@
 """Timing of the standard-MPC terminal set X_N, eq. (3.88), at a plan's terminal node.
 
-    python tools/bench_terminal_set.py [--plan /work/wt/plans/thesis_funnel_N30.npz]
+    python tools/bench_terminal_set.py [--plan plan.npz]
                                        [--repeats 5] [--mass reduced|full] [--sides 8]
 
 A_N, B_N come from the last interval of the plan: the FOH discretisation of
@@ -46,7 +46,7 @@ def terminal_matrices(plan, scenario, substeps: int = 8) -> dict[str, tuple[np.n
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--plan", default="/work/wt/plans/thesis_funnel_N30.npz")
+    ap.add_argument("--plan", default="plan.npz")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--mass", default="reduced", choices=("reduced", "full"))
     ap.add_argument("--sides", type=int, default=8)
