@@ -64,7 +64,8 @@ def test_replanned_reference_starts_inside_the_current_funnel(small_case):
     v_held = [_V(Q[k], held.trajectory.x[k] - plan.x[1 + k]) for k in (1, 2)]
     assert max(v_free) == pytest.approx(2.0)  # the unconstrained re-plan leaves the funnel
     assert max(v_held) <= 1.0 + 1e-5
-    np.testing.assert_allclose(held.trajectory.x[0], x, atol=1e-6)  # starts at the measurement
+    # starts at the measurement, to the solver's tolerance (1e-8 in scaled units: ~3e-6 m)
+    np.testing.assert_allclose(held.trajectory.x[0], x, atol=1e-5)
 
 
 def test_short_horizon_funnel_meets_its_bounds_and_lmis(small_case):
