@@ -5,19 +5,11 @@ feed-forward is the mean of the FOH ū over the coming hold (as the open-loop co
 feedback uses the state at the sample. V(t) = ηᵀQ(t)⁻¹η is reported with every update (the
 runner logs it on ``/pdg/funnel``).
 
-The command respects every actuator limit the scenario states, so that what the controller
-commands is what a physical actuator delivers and its limiter never fights the controller:
-
-1. **saturation** (:func:`guidance.control.funnel_feedback.saturate`): thrust magnitude
-   [F_min, F_max] (3.14), gimbal cone δ ≤ δ_max (3.16), RCS torque per axis (3.18);
-2. **rate limits** (``[control] rate_limits = true`` in the scenario, or ``rate_limits=True``;
-   off by default, see the class): throttle and gimbal
-   rate, eq. (3.17), from the controller's own previous command over the coming hold, by the same
-   :class:`pdgsim.simulation.plants.actuators.Actuators` model the MuJoCo plant applies (in the form the
-   scenario's ``[plant] rate_limits`` names, no lag). The previous command is the actuator state:
-   the law has no integrator, so there is nothing else to wind up. A call at a time not later
-   than the previous one starts afresh (the first command of a run is not rate limited, as the
-   plant's first actuator output).
+The command passes through :class:`~pdgsim.controllers.limiter.CommandLimiter` (saturation;
+with ``[control] rate_limits = true`` or ``rate_limits=True`` the rate limits (3.17), off by
+default, see the class). The previous command is the actuator state: the law has no integrator,
+so there is nothing else to wind up. A call at a time not later than the previous one starts
+afresh (the first command of a run is not rate limited, as the plant's first actuator output).
 
 Status per update: ``"ok"``, ``"saturated"`` or ``"rate_limited"`` (both: ``"saturated"``);
 ``/pdg/solver`` also carries ``saturated``, ``rate_limited`` (bool) and ``u_law`` (the
@@ -41,17 +33,14 @@ import time
 
 import numpy as np
 
-from guidance.control.funnel_feedback import funnel_law, saturate
+from guidance.control.funnel_feedback import funnel_law
 from guidance.params import model_params
 from pdgsim.controllers.base import ControlUpdate
+from pdgsim.controllers.limiter import CommandLimiter
 from pdgsim.controllers.open_loop import foh_hold_mean
 from pdgsim.errors import BadInput
 from pdgsim.files.planfile import Plan
 from pdgsim.files.scenario import Scenario
-from pdgsim.simulation.plants.actuators import ActuatorLimits, Actuators
-
-#: Relative tolerance below which a rate-limited command counts as unchanged.
-_RATE_TOL = 1e-9
 
 
 class FunnelController:
@@ -81,17 +70,9 @@ class FunnelController:
         self._law = funnel_law(plan.t, plan.x, plan.u, plan.Q, plan.Y, p)
         self._t = np.asarray(plan.t, float)
         self._u = np.asarray(plan.u, float)
-        self._constraints = scenario.constraints
         self._period = 1.0 / scenario.sim.sample_rate_hz
-        self._actuators: Actuators | None = None
-        if rate_limits is None:
-            rate_limits = getattr(scenario.extra.get("control"), "rate_limits", False)
-        if rate_limits:
-            form = getattr(scenario.extra.get("plant"), "rate_limits", "thesis")
-            self._actuators = Actuators(
-                ActuatorLimits.from_constraints(scenario.constraints, rate_form=form))
+        self._limiter = CommandLimiter(scenario, rate_limits)
         self._t_prev: float | None = None
-        self._active = (False, False)  # saturated, rate limited at the previous update
 
     def _hold(self, t: float) -> float:
         """Length of the coming hold (the runner ends a hold at the plan's final time)."""
@@ -103,26 +84,14 @@ class FunnelController:
     def update(self, t: float, x: np.ndarray) -> ControlUpdate:
         """u = mean ū over the hold + K(t)(x - x̄(t)), saturated and rate limited; V(t) reported."""
         start = time.perf_counter()
-        fresh = self._t_prev is None or t <= self._t_prev
-        if fresh:
-            self._active = (False, False)
+        if self._t_prev is None or t <= self._t_prev:
+            self._limiter.reset()
         b = min(t + self._period, self._t[-1])
         u_ff = foh_hold_mean(self._t, self._u, t, b) if b > t else None
         u_law, x_ref, u_ref, V = self._law.control(t, x, u_ff)
-        u, saturated = saturate(u_law, self._constraints)
-        limited = False
-        if self._actuators is not None:
-            if fresh:
-                self._actuators.reset()
-            u_rate = self._actuators.update(u, self._hold(t))
-            scale = max(1.0, float(np.abs(u).max()))
-            limited = bool(np.abs(u_rate - u).max() > _RATE_TOL * scale)
-            u = u_rate
+        u, saturated, limited = self._limiter.apply(u_law, self._hold(t))
         self._t_prev = float(t)
-        events = tuple(name for name, now, before in
-                       (("saturation", saturated, self._active[0]),
-                        ("rate_limit", limited, self._active[1])) if now and not before)
-        self._active = (saturated, limited)
+        events = self._limiter.onsets(saturated, limited)
         status = "saturated" if saturated else "rate_limited" if limited else "ok"
         return ControlUpdate(
             u=u, x_ref=x_ref, u_ref=u_ref, status=status,

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from guidance.control.funnel_feedback import FunnelLaw, funnel_law, saturate
+from guidance.control.funnel_feedback import FunnelLaw, funnel_law
 from guidance.funnel.feasible import InfeasibleReference
 from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed
 from guidance.funnel.settings import FunnelSettings
@@ -51,15 +51,13 @@ from guidance.params import model_params
 from guidance.replan import funnel_cones, replan, tail_guess
 from guidance.scvx import SCvxSettings
 from pdgsim.controllers.base import ControlUpdate
+from pdgsim.controllers.limiter import CommandLimiter
 from pdgsim.controllers.open_loop import foh_hold_mean
 from pdgsim.controllers.recompute_settings import RecomputeSettings
 from pdgsim.errors import BadInput
 from pdgsim.files.planfile import Plan
 from pdgsim.files.scenario import Scenario
 from pdgsim.planning import scvx_settings
-from pdgsim.simulation.plants.actuators import ActuatorLimits, Actuators
-
-_RATE_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -142,7 +140,6 @@ class RecomputeController:
         self._law = _make_law(plan.t, plan.x, plan.u, plan.Q, plan.Y, 0, self._p)
         self._next_node = 0
         self._pending: _Pending | None = None
-        self._constraints = scenario.constraints
         self._period = 1.0 / scenario.sim.sample_rate_hz
         d = scenario.disturbance
         bounds = np.array([d.bound_translational] * 7 + [d.bound_rotational] * 6)
@@ -151,15 +148,8 @@ class RecomputeController:
         self._short = ShortHorizonSettings(
             w_q=self._cfg.w_q, lambda_w=self._cfg.lambda_w,
             gamma_samples=self._cfg.gamma_samples, multipliers=self._cfg.multipliers)
-        self._actuators: Actuators | None = None
-        if rate_limits is None:
-            rate_limits = getattr(scenario.extra.get("control"), "rate_limits", False)
-        if rate_limits:
-            form = getattr(scenario.extra.get("plant"), "rate_limits", "thesis")
-            self._actuators = Actuators(
-                ActuatorLimits.from_constraints(scenario.constraints, rate_form=form))
+        self._limiter = CommandLimiter(scenario, rate_limits)
         self._t_prev: float | None = None
-        self._active = (False, False)
         self._count = 0
         #: final time of the reference flown (the runner ends the flight there)
         self.final_time = float(plan.t[-1])
@@ -292,30 +282,17 @@ class RecomputeController:
     def update(self, t: float, x: np.ndarray) -> ControlUpdate:
         """Recompute when due, then the funnel law of the reference flown, limited."""
         start = time.perf_counter()
-        fresh = self._t_prev is None or t <= self._t_prev
-        if fresh:
-            self._active = (False, False)
+        if self._t_prev is None or t <= self._t_prev:
+            self._limiter.reset()
         x = np.asarray(x, float)
         info, events = self._schedule(float(t), x)
         law = self._law
         b = min(t + self._period, float(law.t[-1]))
         u_ff = foh_hold_mean(law.t, law.u, t, b) if b > t else None
         u_law, x_ref, u_ref, V = law.law.control(t, x, u_ff)
-        u, saturated = saturate(u_law, self._constraints)
-        limited = False
-        if self._actuators is not None:
-            if fresh:
-                self._actuators.reset()
-            u_rate = self._actuators.update(u, self._hold(t))
-            scale = max(1.0, float(np.abs(u).max()))
-            limited = bool(np.abs(u_rate - u).max() > _RATE_TOL * scale)
-            u = u_rate
+        u, saturated, limited = self._limiter.apply(u_law, self._hold(t))
         self._t_prev = float(t)
-        for name, now, before in (("saturation", saturated, self._active[0]),
-                                  ("rate_limit", limited, self._active[1])):
-            if now and not before:
-                events.append(name)
-        self._active = (saturated, limited)
+        events.extend(self._limiter.onsets(saturated, limited))
         status = "saturated" if saturated else "rate_limited" if limited else "ok"
         if info.get("reason"):
             status = "recompute_failed"
