@@ -163,6 +163,11 @@ def feasible_ellipsoids(x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
     return q_max, r_max
 
 
+#: Room below the speed limit, as a fraction of it, under which a reference "rides" the limit
+#: (SCvx meets an active limit to its tolerance, e.g. 2.5e-4 m/s below 30 m/s at N = 5).
+RIDE_TOL = 1e-3
+
+
 def speed_bounds(v_ref: np.ndarray, speed_max: float | None) -> np.ndarray | None:
     """S_i (N, 3, 3) with Q_vv,i ⪯ S_i ⟹ the velocities of ε_Q at node i keep ||v|| ≤ v_max.
 
@@ -187,14 +192,15 @@ def speed_bounds(v_ref: np.ndarray, speed_max: float | None) -> np.ndarray | Non
     Raises
     ------
     InfeasibleReference
-        If the reference rides the limit (no room): plan with ``planner.speed_margin`` > 0.
+        If the reference rides the limit (room below ``RIDE_TOL`` × v_max at a node: a funnel
+        could not be wider than that along v̄): plan with ``planner.speed_margin`` > 0.
     """
     if speed_max is None:
         return None
     v_ref = np.asarray(v_ref, float)
     speed = np.linalg.norm(v_ref, axis=1)
     room = speed_max - speed
-    if np.any(room <= 1e-6 * speed_max):
+    if np.any(room <= RIDE_TOL * speed_max):
         i = int(np.argmin(room))
         raise InfeasibleReference(
             f"the reference rides the speed limit ||v|| = {speed_max:g} m/s at node {i}: no "
