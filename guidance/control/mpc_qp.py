@@ -24,7 +24,14 @@ between); with forward Euler B⁺ = 0 and M = N − 1 (the thesis's sums). W_U i
 s_u = (F_max, F_max, F_max, τ_max, τ_max, τ_max): each input normalised by its range.
 
 Constraints at x = x̄ + η, u = ū + ξ (the convex forms of §3.3; what is not convex is replaced):
-mass m ≥ m_dry (3.10); approach cone r_z ≥ ‖r‖ cos γ_max (3.11, an SOC); tilt (3.12) by the
+mass m ≥ m_dry (3.10); optionally an altitude floor r_z,i − R ‖(φ_i, θ_i)‖ ≥ z_floor,i (the landing
+altitude up to t_f, on the lowest foot of legs of radius R: the feet must not reach the ground
+before the final time, see ``floor``; an SOC) and, with it, the
+recoverability of the floor after the horizon: with τ = t_f − t_N > 0 left and at most the jerk j
+upwards relative to the reference (the throttle-rate margin (Ḟ_max − dF̄_z/dt)/m̄), the
+vertical error (e_z, e_v, e_a = ξ_z/m̄) at t_N must still reach e_z(t_f) ≥ z_floor − r̄_z(t_f):
+e_z + τ e_v + τ²/2 e_a + j τ³/6 ≥ z_floor − r̄_z(t_f) (linear; the floor itself at τ = 0), both
+softened by their own slack s_f (m, penalty ρ_f s_f); approach cone r_z ≥ ‖r‖ cos γ_max (3.11, an SOC); tilt (3.12) by the
 inner SOC ‖(φ, θ)‖ ≤ θ_max (cos φ cos θ ≥ cos ‖(φ, θ)‖, so it implies (3.12)); speed ‖v‖ ≤ v_max
 and |ω_j| ≤ ω_max (3.13); ‖F‖ ≤ F_max and the lower bound linearised about the reference thrust,
 F_min ≤ F̄ᵀF / ‖F̄‖ (3.15); gimbal cone ‖F_xy‖ ≤ tan δ_max F_z (3.16); |τ_j| ≤ τ_max (3.18);
@@ -98,6 +105,10 @@ class Horizon:
     u_prev : (6,) the control now applied, or None (no rate limit from it)
     terminal_L_inv : (13, 13) ellipsoid ‖L⁻¹η_N‖ ≤ 1, or None
     terminal_H, terminal_h : (p, 13), (p,) polytope H η_N ≤ h, or None
+    z_floor : (N,) altitude floor of x_1 … x_N, m (−inf: none at that point), or None (none);
+        used by a problem built with ``floor=True``
+    recover : (τ, j, e_f) of the floor-recoverability row, or None (row inactive): time left
+        after t_N, s; upward jerk margin, m/s³; least error z_floor − r̄_z(t_f) at t_f, m
     """
 
     eta0: np.ndarray
@@ -114,6 +125,12 @@ class Horizon:
     terminal_L_inv: np.ndarray | None = None
     terminal_H: np.ndarray | None = None
     terminal_h: np.ndarray | None = None
+    z_floor: np.ndarray | None = None
+    recover: tuple[float, float, float] | None = None
+
+
+#: Largest margin written into an altitude-floor row, m (an inactive floor: −inf).
+_FLOOR_FREE_M = 1.0e4
 
 
 @dataclass(frozen=True)
@@ -131,6 +148,7 @@ class MPCSolution:
     solve_time_s: float  # Clarabel
     assembly_time_s: float  # writing the numbers
     state_slack: float = 0.0  # s_x of the softened state constraints
+    floor_slack: float = 0.0  # s_f of the altitude floor, m
 
     @property
     def ok(self) -> bool:
@@ -167,6 +185,12 @@ class LTVMPC:
     terminal : ``"ellipsoid"``, ``"polytope"`` or ``None``
     n_facets : rows of the terminal polytope (fixes the structure)
     soft : soften the terminal constraint with σ ≥ 0, penalty ``penalty`` σ
+    floor : add the altitude-floor rows r_z,i ≥ z_floor,i (i = 1..N; :attr:`Horizon.z_floor`)
+        and the recoverability row (:attr:`Horizon.recover`), always softened by their own slack
+        s_f ≥ 0 in metres with the exact penalty ``floor_penalty`` s_f (they can be out of
+        reach under the rate limits; they must outweigh the terminal cone's penalty)
+    leg_radius : R, m: the floor is on the lowest foot, r_z − R ‖(φ, θ)‖ ≥ z_floor (an SOC;
+        a tilt of δ lowers the lowest of the feet by about R δ), 0: on the centre of mass
     input_weight : w_u
     tol_gap, tol_feas, max_iterations, time_limit_s : Clarabel settings
     """
@@ -176,7 +200,8 @@ class LTVMPC:
                  penalty: float = 1e3, soft_states: bool = True, state_penalty: float = 1e3,
                  input_weight: float = 1.0, tol_gap: float = 1e-6,
                  tol_feas: float = 1e-6, max_iterations: int = 50,
-                 time_limit_s: float | None = None):
+                 time_limit_s: float | None = None, floor: bool = False,
+                 floor_penalty: float = 1e4, leg_radius: float = 0.0):
         if terminal not in ("ellipsoid", "polytope", None):
             raise ValueError(f"unknown terminal constraint {terminal!r}")
         self.N = N = int(n_steps)
@@ -188,6 +213,9 @@ class LTVMPC:
         self.soft = soft and terminal is not None
         self.penalty = float(penalty)
         self.soft_states = bool(soft_states)
+        self.floor = bool(floor)
+        self.floor_penalty = float(floor_penalty)
+        self.leg_radius = float(leg_radius)
         self.state_penalty = float(state_penalty)
         self.input_weight = float(input_weight)
         tq = limits.torque_max if limits.torque_max > 0 else 1.0
@@ -220,6 +248,7 @@ class LTVMPC:
         self.d = d = var(M + 1, NU)  # (u_i − u_{i−1}) / s_u
         self.sig = var(1) if self.soft else None
         self.sx = var(1) if self.soft_states else None
+        self.sf = var(1) if self.floor else None
         self.n = n
         pd = np.zeros(n)
         pd[w.ravel()] = 2.0
@@ -230,6 +259,8 @@ class LTVMPC:
             self._q[self.sig] = self.penalty
         if self.sx is not None:
             self._q[self.sx] = self.state_penalty
+        if self.sf is not None:
+            self._q[self.sf] = self.floor_penalty
 
         # ---- rows (order = order of numbers())
         B = self.blocks = []
@@ -259,6 +290,15 @@ class LTVMPC:
             B.append(_Block(cone, idx, dim))
 
         state(NONNEG, eta[:, 0:1])  # mass
+        if self.floor:  # altitude floor, and e_z + τ e_v + τ²/2 ξ_z/m̄ at t_N: reachable by t_f
+            sf = self.sf[0]
+            B.append(_Block(NONNEG, self.sf[:, None]))
+            # lowest foot: (r_z − z_floor + s_f) / R ≥ ‖(φ, θ)‖ (an SOC; R = 0: r_z ≥ z_floor)
+            head = np.column_stack([eta[:, 3], np.full(N, sf)])
+            B.append(_Block(SOC, np.stack([head, np.column_stack([eta[:, 7], np.full(N, -1)]),
+                                           np.column_stack([eta[:, 8], np.full(N, -1)])],
+                                          axis=1).reshape(-1, 2), 3))
+            B.append(_Block(NONNEG, np.array([[eta[N - 1][3], eta[N - 1][6], xi[M][2], sf]])))
         if lim.speed_max is not None:
             state(SOC, np.column_stack([neg(N), eta[:, 4:7]]).reshape(-1, 1), 4)
         if lim.approach_max is not None:
@@ -345,6 +385,30 @@ class LTVMPC:
             out.append((coef, const))
 
         state(np.full((N, 1), dx[0]), xr[:, 0] - lim.dry_mass, dx[0])
+        if self.floor:  # slack s_f in metres
+            out.append((np.ones((1, 1)), np.zeros(1)))
+            zf = np.full(N, -np.inf) if hz.z_floor is None else np.asarray(hz.z_floor, float)
+            rl = self.leg_radius
+            if rl > 0.0:
+                hc = np.column_stack([np.full(N, dx[3] / rl), np.full(N, 1.0 / rl)])
+                hk = np.minimum(xr[:, 3] - zf, _FLOOR_FREE_M) / rl
+                ang = [np.column_stack([np.full(N, dx[j]), np.zeros(N)]) for j in (7, 8)]
+                coef = np.stack([hc] + ang, axis=1).reshape(-1, 2)
+                const = np.column_stack([hk, xr[:, 7], xr[:, 8]]).ravel()
+            else:  # the SOC with a zero body: a cone of dimension 3 with (head, 0, 0)
+                coef = np.stack([np.column_stack([np.full(N, dx[3]), np.ones(N)]),
+                                 np.zeros((N, 2)), np.zeros((N, 2))], axis=1).reshape(-1, 2)
+                const = np.column_stack([np.minimum(xr[:, 3] - zf, _FLOOR_FREE_M),
+                                         np.zeros(N), np.zeros(N)]).ravel()
+            out.append((coef, const))
+            if hz.recover is None:
+                coef, const = np.array([[0.0, 0.0, 0.0, 1.0]]), np.array([_FLOOR_FREE_M])
+            else:
+                tau, jerk, e_f = (float(v) for v in hz.recover)
+                m_n = float(xr[-1, 0])
+                coef = np.array([[dx[3], tau * dx[6], 0.5 * tau**2 / m_n * D_U[2], 1.0]])
+                const = np.array([min(jerk * tau**3 / 6.0 - e_f, _FLOOR_FREE_M)])
+            out.append((coef, const))
         if lim.speed_max is not None:
             coef = np.column_stack([np.zeros(N), np.broadcast_to(dx[4:7], (N, 3))])
             const = np.column_stack([np.full(N, lim.speed_max), xr[:, 4:7]])
@@ -478,10 +542,11 @@ class LTVMPC:
         x = np.vstack([hz.x_ref[0] + hz.eta0, hz.x_ref[1:] + z[self.eta] * D_X])
         slack = float(z[self.sig][0]) if self.sig is not None else 0.0
         s_x = float(z[self.sx][0]) if self.sx is not None else 0.0
+        s_f = float(z[self.sf][0]) if self.sf is not None else 0.0
         cost = float(np.sum(z[self.w] ** 2) + self.input_weight * np.sum(z[self.d] ** 2)
-                     + self.penalty * max(slack, 0.0) + self.state_penalty * max(s_x, 0.0))
+                     + self.penalty * max(slack, 0.0) + self.state_penalty * max(s_x, 0.0) + self.floor_penalty * max(s_f, 0.0))
         return MPCSolution(status, u, x, cost, slack, int(sol.iterations), t2 - t1, t1 - t0,
-                           s_x)
+                           s_x, s_f)
 
 
 __all__ = ["D_U", "D_X", "LTVMPC", "Horizon", "MPCLimits", "MPCSolution"]

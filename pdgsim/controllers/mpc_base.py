@@ -90,6 +90,10 @@ class MPCController:
         self.p = model_params(scenario.vehicle, scenario.environment)
         self.t_nodes = np.asarray(plan.t, float)
         self.t_f = float(self.t_nodes[-1])
+        self.z_floor = float(np.asarray(plan.x, float)[-1, 3])
+        self.u_nodes_z = np.asarray(plan.u, float)[:, 2]
+        # the landing legs' footprint (vehicle geometry, the [plant] table): a tilt lowers a foot
+        self.leg_radius = float(getattr(scenario.extra.get("plant"), "leg_radius", 0.0))
         self.N = int(s.horizon or self.default_horizon)
         self.h = float(s.step_s or (self.t_f - self.t_nodes[0]) / (len(self.t_nodes) - 1))
         self.resolve = self.h if s.resolve_every_s is None else float(s.resolve_every_s)
@@ -123,7 +127,9 @@ class MPCController:
                       soft=s.terminal == "soft", penalty=s.terminal_penalty,
                       soft_states=s.soft_state_constraints, state_penalty=s.state_penalty,
                       input_weight=s.input_weight, tol_gap=s.tol_gap, tol_feas=s.tol_feas,
-                      max_iterations=s.max_iterations, time_limit_s=s.time_limit_s)
+                      max_iterations=s.max_iterations, time_limit_s=s.time_limit_s,
+                      floor=s.altitude_floor, floor_penalty=s.floor_penalty,
+                      leg_radius=self.leg_radius)
 
     def _n_facets(self) -> int:
         return 0
@@ -158,10 +164,28 @@ class MPCController:
         model = horizon_model(self.ref.x(t_grid), self.ref.u(t_grid), h, self.p,
                               self.method, substeps=max(2, math.ceil(h / _RK4_STEP_S)))
         m = self.problem.M
+        # the altitude floor: no predicted point up to t_f below the plan's final altitude
+        z_floor = np.where(t_grid[1:] <= self.t_f + 1e-9, self.z_floor, -np.inf)
+        recover = None
+        tau = self.t_f - t_grid[-1]
+        if tau > 1e-9:  # the floor, reachable after the horizon with the throttle-rate margin
+            recover = (tau, self._jerk_margin(t_grid[-1]) / float(self.ref.x(t_grid[-1])[0]),
+                       self.z_floor - float(self.ref.x(self.t_f)[3]))
         return Horizon(eta0=np.asarray(x, float) - model.x_ref[0], x_ref=model.x_ref,
                        u_ref=model.u_ref[:m + 1], A=model.A, Bm=model.Bm, Bp=model.Bp,
-                       c=model.c, h=h, hold_s=self.period, u_prev=self._u_last,
+                       c=model.c, h=h, hold_s=self.period, u_prev=self._u_last, z_floor=z_floor,
+                       recover=recover,
                        **self._cost_and_terminal(t_grid))
+
+    def _jerk_margin(self, t: float) -> float:
+        """Throttle-rate margin over [t, t_f], N/s: Ḟ_max less the fastest rise of the
+        reference F̄_z between the plan nodes there (unbounded without a throttle-rate limit)."""
+        rate = self.constraints.throttle_rate_max
+        if rate is None:
+            return 1e9
+        k = max(int(np.searchsorted(self.t_nodes, t, side="right")) - 1, 0)
+        dfz = np.diff(self.u_nodes_z[k:]) / np.diff(self.t_nodes[k:])
+        return max(rate - (float(dfz.max()) if dfz.size else 0.0), 0.0)
 
     def step_at(self, t: float) -> float:
         """Step of the horizon at ``t``: h, shortened so that t + N h_t ≤ t_f near the end (never
@@ -203,7 +227,7 @@ class MPCController:
             info.update(solved=True, mpc_status=sol.status, iterations=sol.iterations,
                         qp_time_s=sol.solve_time_s, assembly_time_s=sol.assembly_time_s,
                         model_time_s=model_time, cost=sol.cost, terminal_slack=sol.slack,
-                        state_slack=sol.state_slack, V=V)
+                        state_slack=sol.state_slack, floor_slack=sol.floor_slack, V=V)
             if sol.ok:
                 self._sol_t = t + h_t * np.arange(sol.u.shape[0])
                 self._sol_u = sol.u

@@ -61,6 +61,16 @@ class MPCSettings:
         Input and rate constraints stay hard.
     state_penalty : float
         Penalty on s_x.
+    altitude_floor : bool
+        Keep every predicted state up to the plan's final time t_f at or above the plan's final
+        altitude r̄_z(t_f) (default true): on a plant with ground the feet touch there, and
+        the reference still brakes hard (−6 → −1 m/s in its last 0.56 s), so a vehicle a few
+        decimetres low touches early and fast. With it, the floor must stay reachable after the
+        horizon: the vertical error at t_N plus what the throttle-rate margin left by the
+        reference can still add by t_f must not be below the floor. Both softened by their own
+        slack (m) with the exact penalty ``floor_penalty``.
+    floor_penalty : float
+        Penalty per metre of floor violation (above the terminal cone's, which it must outweigh).
     fallback : str
         On a failed solve: ``"previous"`` (the rest of the last good solution, thesis),
         ``"funnel"`` (the funnel feedback law (3.66)) or ``"abort"`` (end the run).
@@ -84,6 +94,8 @@ class MPCSettings:
     terminal_penalty: float = 1.0e3
     soft_state_constraints: bool = True
     state_penalty: float = 1.0e3
+    altitude_floor: bool = True
+    floor_penalty: float = 1.0e4
     fallback: str = "previous"
     tol_gap: float = 1.0e-6
     tol_feas: float = 1.0e-6
@@ -100,6 +112,7 @@ MPC_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "mpc.input_weight": (0.0, None, False),
     "mpc.terminal_penalty": (0.0, None, True),
     "mpc.state_penalty": (0.0, None, True),
+    "mpc.floor_penalty": (0.0, None, True),
     "mpc.tol_gap": (0.0, 1.0, True),
     "mpc.tol_feas": (0.0, 1.0, True),
     "mpc.max_iterations": (1, 10000, False),

@@ -82,7 +82,9 @@ class StandardMPCController(MPCController):
                 soft=s.terminal == "soft", penalty=s.terminal_penalty,
                 soft_states=s.soft_state_constraints, state_penalty=s.state_penalty,
                 input_weight=s.input_weight, tol_gap=s.tol_gap, tol_feas=s.tol_feas,
-                max_iterations=s.max_iterations, time_limit_s=s.time_limit_s)
+                max_iterations=s.max_iterations, time_limit_s=s.time_limit_s,
+                floor=s.altitude_floor, floor_penalty=s.floor_penalty,
+                leg_radius=self.leg_radius)
         return self._problems[n_facets]
 
     def _node_model(self, k: int, h: float) -> tuple[np.ndarray, np.ndarray]:
