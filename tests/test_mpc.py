@@ -79,7 +79,10 @@ def test_first_step_satisfies_its_constraints(small_case):
 def test_first_step_matches_cvxpy(small_case):
     """The solution is feasible and optimal for the same problem written in cvxpy (eq. 3.87)."""
     scenario, _, _ = small_case
-    ctrl, hz, sol = _first_problem(small_case, soft_state_constraints=False)
+    # tight tolerances: this checks the formulation (the floor's linear penalty 1e4 s_f scales the
+    # cost so that the default 1e-6 leaves 5e-6 on the terminal cone)
+    ctrl, hz, sol = _first_problem(small_case, soft_state_constraints=False, tol_gap=1e-9,
+                                   tol_feas=1e-9)
     prob = ctrl.problem
     c = scenario.constraints
     N, M = ctrl.N, prob.M
@@ -118,6 +121,17 @@ def test_first_step_matches_cvxpy(small_case):
                      cp.norm(d[:2]) <= gr * hz.h * f[2],
                      cp.norm(d[:2]) <= gr * hz.h * u[i - 1, 2] / fm]
     cons.append(cp.norm(hz.terminal_L_inv @ eta[N]) <= 1 + sig)
+    # the altitude floor on the lowest foot, and its recoverability after t_N, slack s_f in m
+    sf = cp.Variable(nonneg=True)
+    cost += prob.floor_penalty * sf
+    for i in range(1, N + 1):
+        if np.isfinite(hz.z_floor[i - 1]):
+            cons.append(ctrl.leg_radius * cp.norm(x[i, 7:9]) / 10.0
+                        <= (x[i, 3] - hz.z_floor[i - 1] + sf) / 10.0)
+    if hz.recover is not None:
+        tau, jerk, e_f = hz.recover
+        cons.append(eta[N, 3] + tau * eta[N, 6] + 0.5 * tau**2 * xi[M, 2] / hz.x_ref[N, 0]
+                    + jerk * tau**3 / 6.0 - e_f + sf >= 0.0)
     p = cp.Problem(cp.Minimize(cost), cons)
     p.solve(solver=cp.CLARABEL)
     assert p.status in ("optimal", "optimal_inaccurate"), p.status
@@ -125,6 +139,7 @@ def test_first_step_matches_cvxpy(small_case):
     eta.args[0].value = (sol.x - hz.x_ref) / D_X
     xi.args[0].value = (sol.u - hz.u_ref) / D_U
     sig.value = max(sol.slack, 0.0)
+    sf.value = max(sol.floor_slack, 0.0)
     for con in cons:
         scale = 1.0 + max(abs(float(np.max(np.abs(a.value)))) for a in con.args)
         assert float(np.max(con.violation())) <= 1e-6 * scale, str(con)[:60]
@@ -231,3 +246,51 @@ def test_bad_mpc_input_exits_2(small_case, tmp_path, capsys, override):
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert len(err.splitlines()) == 1 and "mpc." in err
+
+
+def _low_start(small_case, t, dz, **options):
+    scenario, plan, _ = small_case
+    ctrl = make_controller("funnel-mpc", plan, scenario, **options)
+    x0 = ctrl.ref.x(t) + np.r_[np.zeros(3), dz, np.zeros(9)]
+    hz = ctrl.horizon(t, x0)
+    return ctrl, hz, ctrl.problem.solve(hz)
+
+
+def test_altitude_floor_lifts_the_end_of_a_low_horizon(small_case):
+    """A start 1.5 m below the reference 1 s before t_f: without the floor the MPC ends below the
+    plan's final altitude (the throttle-rate limit leaves too little upward authority); with
+    it, every predicted point up to t_f (the lowest foot: r_z − R‖(φ, θ)‖) is at or above it,
+    less the floor slack s_f, and the end is higher (here the floor is out of reach: s_f > 0)."""
+    _, plan, _ = small_case
+    t = float(plan.t[-1]) - 1.0
+    z_f = float(plan.x[-1, 3])
+    _, _, free = _low_start(small_case, t, -1.5, altitude_floor=False)
+    ctrl, _, sol = _low_start(small_case, t, -1.5)
+    assert free.ok and sol.ok, (free.status, sol.status)
+    assert free.x[-1, 3] < z_f - 0.05  # the floor is active: this test can fail
+    assert sol.floor_slack >= -1e-7
+    foot = sol.x[1:, 3] - ctrl.leg_radius * np.linalg.norm(sol.x[1:, 7:9], axis=1)
+    assert ctrl.leg_radius == 9.0  # scenarios/thesis_funnel.toml: the plant's default legs
+    assert np.all(foot >= z_f - sol.floor_slack - 1e-5)
+    assert sol.x[-1, 3] > free.x[-1, 3] + 0.005
+
+
+def test_floor_recoverability_row(small_case):
+    """With τ = t_f − t_N > 0 left, the vertical error at t_N plus the most the throttle-rate
+    margin (Ḟ_max − max dF̄_z/dt of the plan over [t_N, t_f]) can add by t_f reaches the floor
+    (a triple integrator, recomputed here from the plan nodes)."""
+    scenario, plan, _ = small_case
+    t_f = float(plan.t[-1])
+    ctrl, hz, sol = _low_start(small_case, t_f - 3.0, -3.0, horizon=2, step_s=1.0)
+    assert sol.ok, sol.status
+    tau = t_f - (t_f - 3.0 + 2 * 1.0)
+    k = int(np.searchsorted(plan.t, t_f - 1.0, side="right")) - 1
+    rise = np.max(np.diff(plan.u[k:, 2]) / np.diff(plan.t[k:]))
+    eta_n = sol.x[-1] - hz.x_ref[-1]
+    jerk = (scenario.constraints.throttle_rate_max - rise) / hz.x_ref[-1, 0]
+    xi_z = sol.u[-1, 2] - hz.u_ref[-1, 2]
+    reach = (eta_n[3] + tau * eta_n[6] + 0.5 * tau**2 * xi_z / hz.x_ref[-1, 0]
+             + jerk * tau**3 / 6.0)
+    e_f = float(plan.x[-1, 3]) - float(ctrl.ref.x(t_f)[3])
+    assert hz.recover is not None and abs(hz.recover[0] - tau) < 1e-9
+    assert reach >= e_f - sol.floor_slack - 1e-4
