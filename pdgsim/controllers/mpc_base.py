@@ -7,8 +7,8 @@ fixed-structure problem (:class:`guidance.control.mpc_qp.LTVMPC`, Clarabel, stru
 once) and solves it from the measured state, with the rate limits (3.17) from the control now
 applied. Between solves the command is the first-order hold of the MPC solution (its mean over
 the coming control sample, as the open-loop controller holds the plan), saturated
-(:func:`guidance.control.funnel_feedback.saturate`) and, with ``[control] rate_limits = true``,
-rate limited by the same :class:`~pdgsim.simulation.plants.actuators.Actuators` model the funnel
+and, with ``[control] rate_limits = true``, rate limited by the same
+:class:`~pdgsim.controllers.limiter.CommandLimiter` (the plant's actuator model) the funnel
 controller and the MuJoCo plant use.
 
 The horizon is N steps of h from the current time. Near the end the step shrinks so that the
@@ -41,21 +41,20 @@ from typing import Any
 
 import numpy as np
 
-from guidance.control.funnel_feedback import funnel_law, saturate
+from guidance.control.funnel_feedback import funnel_law
 from guidance.control.mpc_model import extend_reference, horizon_model
 from guidance.control.mpc_qp import LTVMPC, Horizon, MPCLimits, MPCSolution
 from guidance.foh import foh
 from guidance.funnel.reference import dense_reference
 from guidance.params import model_params
 from pdgsim.controllers.base import ControlUpdate
+from pdgsim.controllers.limiter import CommandLimiter
 from pdgsim.controllers.mpc_settings import MPCSettings
 from pdgsim.controllers.open_loop import foh_hold_mean
 from pdgsim.errors import BadInput
 from pdgsim.files.planfile import Plan
 from pdgsim.files.scenario import Scenario
-from pdgsim.simulation.plants.actuators import ActuatorLimits, Actuators
 
-_RATE_TOL = 1e-9
 #: Longest RK4 step of the FOH discretisation of a horizon step, s.
 _RK4_STEP_S = 0.25
 
@@ -110,13 +109,7 @@ class MPCController:
         self.constraints = scenario.constraints
         self.limits = MPCLimits.from_constraints(scenario.constraints, scenario.vehicle.dry_mass)
         self.problem = self._make_problem()
-        self.actuators: Actuators | None = None
-        if rate_limits is None:
-            rate_limits = getattr(scenario.extra.get("control"), "rate_limits", False)
-        if rate_limits:
-            form = getattr(scenario.extra.get("plant"), "rate_limits", "thesis")
-            self.actuators = Actuators(
-                ActuatorLimits.from_constraints(scenario.constraints, rate_form=form))
+        self.limiter = CommandLimiter(scenario, rate_limits)
         self._reset()
 
     # ------------------------------------------------------------------ subclass hooks
@@ -154,8 +147,7 @@ class MPCController:
         self._sol_u: np.ndarray | None = None
         self._mode = "mpc"  # "mpc" | "funnel" | "aborted"
         self._u_last: np.ndarray | None = None
-        if self.actuators is not None:
-            self.actuators.reset()
+        self.limiter.reset()
 
     def horizon(self, t: float, x: np.ndarray) -> Horizon:
         """The problem data at time ``t`` from the measured state ``x``."""
@@ -256,12 +248,7 @@ class MPCController:
             u_cmd = self._command_from_solution(t)
             if status == "hold" and info.get("fallback") is None and self._mode != "mpc":
                 status = "fallback"
-        u, saturated = saturate(u_cmd, self.constraints)
-        limited = False
-        if self.actuators is not None:
-            u_rate = self.actuators.update(u, self.period)
-            limited = bool(np.abs(u_rate - u).max() > _RATE_TOL * max(1.0, np.abs(u).max()))
-            u = u_rate
+        u, saturated, limited = self.limiter.apply(u_cmd, self.period)
         self._u_last = u.copy()
         self._t_prev = float(t)
         info.update(saturated=saturated, rate_limited=limited, mode=self._mode)
