@@ -114,9 +114,13 @@ class MPCController:
 
     # ------------------------------------------------------------------ subclass hooks
     def _make_problem(self) -> LTVMPC:
+        return self._ltv(self.terminal_kind, self._n_facets())
+
+    def _ltv(self, terminal: str | None, n_facets: int) -> LTVMPC:
+        """The fixed-structure problem of the ``[mpc]`` settings with this terminal constraint."""
         s = self.settings
         return LTVMPC(self.N, self.limits, euler=self.method == "euler",
-                      terminal=self.terminal_kind, n_facets=self._n_facets(),
+                      terminal=terminal, n_facets=n_facets,
                       soft=s.terminal == "soft", penalty=s.terminal_penalty,
                       soft_states=s.soft_state_constraints, state_penalty=s.state_penalty,
                       input_weight=s.input_weight, tol_gap=s.tol_gap, tol_feas=s.tol_feas,

@@ -75,16 +75,8 @@ class StandardMPCController(MPCController):
     def _problem_for(self, n_facets: int) -> LTVMPC:
         """The problem with an X_N of ``n_facets`` rows (-1: no terminal set)."""
         if n_facets not in self._problems:
-            s = self.settings
-            self._problems[n_facets] = LTVMPC(
-                self.N, self.limits, euler=self.method == "euler",
-                terminal="polytope" if n_facets >= 0 else None, n_facets=max(n_facets, 0),
-                soft=s.terminal == "soft", penalty=s.terminal_penalty,
-                soft_states=s.soft_state_constraints, state_penalty=s.state_penalty,
-                input_weight=s.input_weight, tol_gap=s.tol_gap, tol_feas=s.tol_feas,
-                max_iterations=s.max_iterations, time_limit_s=s.time_limit_s,
-                floor=s.altitude_floor, floor_penalty=s.floor_penalty,
-                leg_radius=self.leg_radius)
+            self._problems[n_facets] = self._ltv("polytope" if n_facets >= 0 else None,
+                                                 max(n_facets, 0))
         return self._problems[n_facets]
 
     def _node_model(self, k: int, h: float) -> tuple[np.ndarray, np.ndarray]:
