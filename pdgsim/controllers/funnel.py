@@ -36,7 +36,7 @@ import numpy as np
 from guidance.control.funnel_feedback import funnel_law
 from guidance.params import model_params
 from pdgsim.controllers.base import ControlUpdate
-from pdgsim.controllers.limiter import CommandLimiter
+from pdgsim.controllers.limiter import CommandLimiter, coming_hold
 from pdgsim.controllers.open_loop import foh_hold_mean
 from pdgsim.errors import BadInput
 from pdgsim.files.planfile import Plan
@@ -74,13 +74,6 @@ class FunnelController:
         self._limiter = CommandLimiter(scenario, rate_limits)
         self._t_prev: float | None = None
 
-    def _hold(self, t: float) -> float:
-        """Length of the coming hold (the runner ends a hold at the plan's final time)."""
-        t_f = float(self._t[-1])
-        if t < t_f and t + self._period > t_f:
-            return t_f - t
-        return self._period
-
     def update(self, t: float, x: np.ndarray) -> ControlUpdate:
         """u = mean ū over the hold + K(t)(x - x̄(t)), saturated and rate limited; V(t) reported."""
         start = time.perf_counter()
@@ -89,7 +82,7 @@ class FunnelController:
         b = min(t + self._period, self._t[-1])
         u_ff = foh_hold_mean(self._t, self._u, t, b) if b > t else None
         u_law, x_ref, u_ref, V = self._law.control(t, x, u_ff)
-        u, saturated, limited = self._limiter.apply(u_law, self._hold(t))
+        u, saturated, limited = self._limiter.apply(u_law, coming_hold(t, float(self._t[-1]), self._period))
         self._t_prev = float(t)
         events = self._limiter.onsets(saturated, limited)
         status = "saturated" if saturated else "rate_limited" if limited else "ok"

@@ -31,6 +31,14 @@ if TYPE_CHECKING:
 RATE_TOL = 1e-9
 
 
+def coming_hold(t: float, t_final: float, period: float) -> float:
+    """Length of the hold that starts at ``t``: the sample period, shortened so that it ends at
+    ``t_final`` (the runner samples every plant exactly at the final time)."""
+    if t < t_final < t + period:
+        return t_final - t
+    return period
+
+
 class CommandLimiter:
     """Saturation and (optionally) the (3.17) rate limits of one controller's commands.
 
@@ -86,4 +94,4 @@ class CommandLimiter:
         return events
 
 
-__all__ = ["RATE_TOL", "CommandLimiter"]
+__all__ = ["RATE_TOL", "CommandLimiter", "coming_hold"]

@@ -51,7 +51,7 @@ from guidance.params import model_params
 from guidance.replan import funnel_cones, replan, tail_guess
 from guidance.scvx import SCvxSettings
 from pdgsim.controllers.base import ControlUpdate
-from pdgsim.controllers.limiter import CommandLimiter
+from pdgsim.controllers.limiter import CommandLimiter, coming_hold
 from pdgsim.controllers.open_loop import foh_hold_mean
 from pdgsim.controllers.recompute_settings import RecomputeSettings
 from pdgsim.errors import BadInput
@@ -273,12 +273,6 @@ class RecomputeController:
         self.laws.append((float(t), law.t, law.x, law.Q[:law.solved]))
 
     # ------------------------------------------------------------------ control
-    def _hold(self, t: float) -> float:
-        t_f = self.final_time
-        if t < t_f and t + self._period > t_f:
-            return t_f - t
-        return self._period
-
     def update(self, t: float, x: np.ndarray) -> ControlUpdate:
         """Recompute when due, then the funnel law of the reference flown, limited."""
         start = time.perf_counter()
@@ -290,7 +284,7 @@ class RecomputeController:
         b = min(t + self._period, float(law.t[-1]))
         u_ff = foh_hold_mean(law.t, law.u, t, b) if b > t else None
         u_law, x_ref, u_ref, V = law.law.control(t, x, u_ff)
-        u, saturated, limited = self._limiter.apply(u_law, self._hold(t))
+        u, saturated, limited = self._limiter.apply(u_law, coming_hold(t, self.final_time, self._period))
         self._t_prev = float(t)
         events.extend(self._limiter.onsets(saturated, limited))
         status = "saturated" if saturated else "rate_limited" if limited else "ok"
