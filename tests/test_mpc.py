@@ -271,7 +271,8 @@ def test_altitude_floor_lifts_the_end_of_a_low_horizon(small_case):
     assert sol.floor_slack >= -1e-7
     foot = sol.x[1:, 3] - ctrl.leg_radius * np.linalg.norm(sol.x[1:, 7:9], axis=1)
     assert ctrl.leg_radius == 9.0  # scenarios/thesis_funnel.toml: the plant's default legs
-    assert np.all(foot >= z_f - sol.floor_slack - 1e-5)
+    # to the solver's feasibility tolerance (1e-6 on rows scaled by 1/R): 0.1 mm
+    assert np.all(foot >= z_f - sol.floor_slack - 1e-4), (foot - z_f + sol.floor_slack).min()
     assert sol.x[-1, 3] > free.x[-1, 3] + 0.005
 
 

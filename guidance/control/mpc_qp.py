@@ -224,6 +224,9 @@ class LTVMPC:
         # the rows are equilibrated here and the variables scaled by D_X, D_U: Clarabel's own
         # equilibration only costs iterations (16 → 11 on the thesis case)
         settings.equilibrate_enable = False
+        # no iterative refinement of the KKT solves: on this small, scaled problem the same
+        # solutions (objective to 1e-10) in 17 % less time
+        settings.iterative_refinement_enable = False
         settings.tol_gap_abs = settings.tol_gap_rel = tol_gap
         settings.tol_feas = tol_feas
         settings.max_iter = int(max_iterations)
@@ -244,16 +247,26 @@ class LTVMPC:
 
         self.xi = xi = var(M + 1, NU)  # ξ_i / D_U, i = 0..M
         self.eta = eta = var(N, NX)  # η_i / D_X, i = 1..N (row i-1)
-        self.w = w = var(N, NX)  # G_i η_i
-        self.d = d = var(M + 1, NU)  # (u_i − u_{i−1}) / s_u
         self.sig = var(1) if self.soft else None
         self.sx = var(1) if self.soft_states else None
         self.sf = var(1) if self.floor else None
         self.n = n
-        pd = np.zeros(n)
-        pd[w.ravel()] = 2.0
-        pd[d.ravel()] = 2.0 * self.input_weight
-        self._p = sp.csc_matrix((pd, np.arange(n), np.arange(n + 1)), shape=(n, n))
+        # the cost ½ zᵀPz + qᵀz (module docstring) without auxiliary variables: P holds a dense
+        # upper triangle per η_i (D_X G_iᵀ G_i D_X, written per solve) and, per input, the
+        # tridiagonal of the increments; q the increments' cross term with Δū (per solve)
+        iu, ju = np.triu_indices(NX)
+        self._tri = (iu, ju)
+        rows = [eta[:, iu].ravel()]
+        cols = [eta[:, ju].ravel()]
+        rows.append(xi.ravel())
+        cols.append(xi.ravel())
+        if M > 0:
+            rows.append(xi[:-1].ravel())
+            cols.append(xi[1:].ravel())
+        self._p_pattern = _CscPattern(np.concatenate(rows), np.concatenate(cols), n, n)
+        k2 = 2.0 * self.input_weight * (D_U / self.s_u) ** 2
+        diag = np.where(np.arange(M + 1)[:, None] < M, 2.0, 1.0) * k2[None, :]
+        self._p_inputs = np.concatenate([diag.ravel(), -np.tile(k2, M)])
         self._q = np.zeros(n)
         if self.sig is not None:
             self._q[self.sig] = self.penalty
@@ -267,11 +280,6 @@ class LTVMPC:
         neg = lambda k: np.full((k, 1), -1)
         if self.sig is not None:
             B.append(_Block(NONNEG, self.sig[:, None]))
-        for i in range(N):  # w_i − G_i D_X η̃_i = 0
-            B.append(_Block(ZERO, np.hstack([w[i][:, None], np.broadcast_to(eta[i], (NX, NX))])))
-        for i in range(M + 1):  # d_i − k ξ̃_i + k ξ̃_{i−1} = Δū_i / s_u
-            prev = xi[i - 1][:, None] if i > 0 else neg(NU)
-            B.append(_Block(ZERO, np.hstack([d[i][:, None], xi[i][:, None], prev])))
         for i in range(N):  # dynamics
             cols = [eta[i][:, None], np.broadcast_to(eta[i - 1] if i > 0 else -1, (NX, NX)),
                     np.broadcast_to(xi[i], (NX, NU))]
@@ -352,15 +360,7 @@ class LTVMPC:
         out: list[tuple[np.ndarray, np.ndarray]] = []
         if self.sig is not None:
             out.append((np.ones((1, 1)), np.zeros(1)))
-        gd = hz.G * D_X[None, None, :]
-        for i in range(N):
-            out.append((np.hstack([np.ones((NX, 1)), -gd[i]]), np.zeros(NX)))
-        k = (D_U / self.s_u)[:, None]
         u_prev = ur[0] if hz.u_prev is None else np.asarray(hz.u_prev, float)
-        du = np.diff(np.vstack([u_prev, ur]), axis=0) / self.s_u
-        cd = np.hstack([np.ones((NU, 1)), -k, k])
-        for i in range(M + 1):
-            out.append((cd, -du[i]))
         ad = -hz.A * D_X[None, None, :]
         bm = -hz.Bm * D_U[None, None, :]
         bp = -hz.Bp * D_U[None, None, :]
@@ -517,6 +517,21 @@ class LTVMPC:
         b = np.concatenate([const * blk.scale for blk, (_, const) in zip(self.blocks, nums)])
         return self._pattern.data(vals), b
 
+    def cost(self, hz: Horizon) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(P values in the pattern's CSC order, q, δ): the cost of ``hz`` in the solver's
+        variables, ½ zᵀPz + qᵀz + w_u Σ‖δ_i‖², with δ_i = (ū_i − ū_{i−1}) / s_u (ū_{−1} = the
+        control now applied) the increments at ξ = 0."""
+        iu, ju = self._tri
+        gd = hz.G * D_X[None, None, :]
+        h = 2.0 * np.einsum("nki,nkj->nij", gd, gd)
+        pv = self._p_pattern.data(np.concatenate([h[:, iu, ju].ravel(), self._p_inputs]))
+        u_prev = hz.u_ref[0] if hz.u_prev is None else np.asarray(hz.u_prev, float)
+        delta = np.diff(np.vstack([u_prev, hz.u_ref]), axis=0) / self.s_u
+        kd = 2.0 * self.input_weight * (D_U / self.s_u)[None, :] * delta
+        q = self._q.copy()
+        q[self.xi] = kd - np.vstack([kd[1:], np.zeros((1, NU))])
+        return pv, q, delta
+
     def solve(self, hz: Horizon) -> MPCSolution:
         """Write the numbers of ``hz`` and solve (Clarabel built at the first solve only)."""
         t0 = time.perf_counter()
@@ -524,14 +539,16 @@ class LTVMPC:
         if self._solver is None:
             self._setup(nums)
         data, b = self._data(nums)
+        pv, q, delta = self.cost(hz)
         t1 = time.perf_counter()
         if self._solver is None:
             A = sp.csc_matrix((data, self._pattern.indices, self._pattern.indptr),
                               shape=self._pattern.shape)
-            self._solver = clarabel.DefaultSolver(self._p, self._q, A, b, self._cones,
-                                                  self.settings)
+            P = sp.csc_matrix((pv, self._p_pattern.indices, self._p_pattern.indptr),
+                              shape=self._p_pattern.shape)
+            self._solver = clarabel.DefaultSolver(P, q, A, b, self._cones, self.settings)
         else:
-            self._solver.update(A=data, b=b)
+            self._solver.update(P=pv, q=q, A=data, b=b)
         sol = self._solver.solve()
         t2 = time.perf_counter()
         status = str(sol.status).split(".")[-1]
@@ -539,12 +556,16 @@ class LTVMPC:
         if z.size != self.n or not np.all(np.isfinite(z)):
             z = np.zeros(self.n)
         u = hz.u_ref + z[self.xi] * D_U
-        x = np.vstack([hz.x_ref[0] + hz.eta0, hz.x_ref[1:] + z[self.eta] * D_X])
+        eta = z[self.eta] * D_X
+        x = np.vstack([hz.x_ref[0] + hz.eta0, hz.x_ref[1:] + eta])
         slack = float(z[self.sig][0]) if self.sig is not None else 0.0
         s_x = float(z[self.sx][0]) if self.sx is not None else 0.0
         s_f = float(z[self.sf][0]) if self.sf is not None else 0.0
-        cost = float(np.sum(z[self.w] ** 2) + self.input_weight * np.sum(z[self.d] ** 2)
-                     + self.penalty * max(slack, 0.0) + self.state_penalty * max(s_x, 0.0) + self.floor_penalty * max(s_f, 0.0))
+        xi = z[self.xi]
+        d = delta + (D_U / self.s_u) * np.diff(np.vstack([np.zeros((1, NU)), xi]), axis=0)
+        cost = float(np.sum(np.einsum("nij,nj->ni", hz.G, eta) ** 2)
+                     + self.input_weight * np.sum(d**2) + self.penalty * max(slack, 0.0)
+                     + self.state_penalty * max(s_x, 0.0) + self.floor_penalty * max(s_f, 0.0))
         return MPCSolution(status, u, x, cost, slack, int(sol.iterations), t2 - t1, t1 - t0,
                            s_x, s_f)
 

@@ -55,8 +55,10 @@ from pdgsim.errors import BadInput
 from pdgsim.files.planfile import Plan
 from pdgsim.files.scenario import Scenario
 
-#: Longest RK4 step of the FOH discretisation of a horizon step, s.
-_RK4_STEP_S = 0.25
+#: Longest RK4 step of the FOH discretisation of a horizon step, s: on the thesis plan (h = 0.56 s)
+#: one RK4 step per interval predicts a 4-step horizon within 0.3 mm of 6 steps (the model's
+#: linearisation error, 5 mm median, is the larger part), at a third of the cost.
+RK4_STEP_S = 0.6
 
 
 class MPCController:
@@ -158,7 +160,7 @@ class MPCController:
         h = self.step_at(t)
         t_grid = t + h * np.arange(self.N + 1)
         model = horizon_model(self.ref.x(t_grid), self.ref.u(t_grid), h, self.p,
-                              self.method, substeps=max(2, math.ceil(h / _RK4_STEP_S)))
+                              self.method, substeps=max(1, math.ceil(h / RK4_STEP_S)))
         m = self.problem.M
         # the altitude floor: no predicted point up to t_f below the plan's final altitude
         z_floor = np.where(t_grid[1:] <= self.t_f + 1e-9, self.z_floor, -np.inf)

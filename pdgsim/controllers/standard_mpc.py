@@ -35,7 +35,7 @@ import scipy.linalg
 
 from guidance.control.mpc_model import horizon_model
 from guidance.control.mpc_qp import LTVMPC, NX, Horizon
-from pdgsim.controllers.mpc_base import MPCController
+from pdgsim.controllers.mpc_base import RK4_STEP_S, MPCController
 
 #: X_N and P per (plan, node, discretisation, step): computed once per process.
 _TERMINAL_CACHE: dict[tuple, tuple[np.ndarray, Any]] = {}
@@ -83,7 +83,7 @@ class StandardMPCController(MPCController):
         """(A, B⁻ + B⁺) of the step h from plan node k."""
         tg = self.t_nodes[k] + h * np.arange(2)
         m = horizon_model(self.ref.x(tg), self.ref.u(tg), h, self.p, self.method,
-                          substeps=max(2, math.ceil(h / 0.25)))
+                          substeps=max(1, math.ceil(h / RK4_STEP_S)))
         return m.A[0], m.Bm[0] + m.Bp[0]
 
     def _dare(self, a_n: np.ndarray, b_n: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
