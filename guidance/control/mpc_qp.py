@@ -40,8 +40,11 @@ at both ends of the interval (as the planner and the actuator model impose it).
 
 :class:`LTVMPC` fixes the structure (variables, the term pattern of every row, cones) once;
 :meth:`LTVMPC.solve` writes the numbers of one horizon. Clarabel (KKT pattern, symbolic
-factorisation) is built at the first solve; later solves only pass the new coefficients and
-constants to ``DefaultSolver.update``. No modelling layer is involved.
+factorisation) is built at the first solve; later solves only pass the new coefficients,
+constants and cost to ``DefaultSolver.update``. The cost is Clarabel's ½ zᵀPz + qᵀz itself: a
+dense block D_X G_iᵀ G_i D_X per η_i and the tridiagonal of the increments per input in P, their
+cross term with the reference's increments in q (no auxiliary variables). No modelling layer is
+involved.
 """
 
 from __future__ import annotations
@@ -175,7 +178,7 @@ class LTVMPC:
     first :meth:`solve` also fixes a positive scale per row (per cone for an SOC: the cone is
     unchanged), from the largest coefficient of the row as :class:`guidance.conic.ConicProgram`
     does, and builds the Clarabel solver; every later solve only writes the new coefficients
-    and constants (``DefaultSolver.update(A=..., b=...)``); the cost does not change.
+    and constants and the cost (``DefaultSolver.update(P=..., q=..., A=..., b=...)``).
 
     Parameters
     ----------
