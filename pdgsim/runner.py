@@ -3,7 +3,9 @@
 At every sample t_k = t_0 + k / ``sim.sample_rate_hz`` the runner reads the plant state, asks the
 controller for a control, and holds it until the next sample (the plant takes as many internal
 steps as it needs inside one :meth:`Plant.step` call). The plan's final time t_f and the stop time
-are extra samples (the hold before each is shortened), so every plant is sampled exactly at t_f. Everything is logged through :class:`pdgsim.files.log.RunLogger`.
+are extra samples (the hold before each is shortened), so every plant is sampled exactly at t_f. At t_f
+(the one announced by a re-planning controller) the runner calls the plant's ``final_time()``
+if it has one: the MuJoCo plant's terminal engine cutoff (``plant.final_cutoff_height``). Everything is logged through :class:`pdgsim.files.log.RunLogger`.
 
 A run ends (``/pdg/events`` ``{"event": "end", "reason": ...}``) with one of the reasons
 
@@ -169,6 +171,7 @@ def simulate(
     clock = _Clock(realtime)
     events: list[dict[str, Any]] = []
     reason, k, k_grid, t = "", 0, 0, t0
+    final_told = False
     eps = 1e-9 * max(1.0, abs(t_stop))
 
     def log_event(time_s: float, name: str, data: dict[str, Any]) -> None:
@@ -198,6 +201,9 @@ def simulate(
                 reason = "wall_time"
                 break
 
+            if not final_told and t >= t_final - eps:  # e.g. the MuJoCo plant's final cutoff
+                final_told = True
+                getattr(plant, "final_time", lambda: None)()
             upd = controller.update(t, x)
             announced = getattr(controller, "final_time", None)
             if announced is not None and float(announced) != t_final and announced > t:

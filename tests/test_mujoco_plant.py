@@ -342,6 +342,45 @@ def test_drop_at_5_m_per_s_tilted_reports_touchdown_and_settles_upright():
     assert 19.5 < plant.state()[3] < 20.0
 
 
+def test_final_cutoff_cuts_the_engine_near_the_ground_after_t_f():
+    """A vehicle braking at twice its weight with its feet 0.3 m up climbs away; told that the
+    final time has come, the plant cuts the engine (within plant.final_cutoff_height = 0.5 m),
+    and it falls onto its legs at the free-fall speed sqrt(v0² + 2 g gap) (hand-computed)."""
+    s = load_scenario(THESIS)
+    sp = s.section("plant")
+    z0 = 0.3 + sp.touchdown_height
+    x0 = np.concatenate([[30000.0, 0.0, 0.0, z0, 0.0, 0.0, -1.0], np.zeros(6)])
+    brake = np.array([0.0, 0.0, 2.0 * 30000.0 * 9.81, 0.0, 0.0, 0.0])
+    for told in (False, True):
+        plant = MujocoPlant(s)
+        plant.reset(x0, 0.0)
+        if told:
+            plant.final_time()
+        events = []
+        while plant.t < 2.0:
+            plant.step(brake, 0.02)
+            events += plant.pop_events()
+        ev = {e.event: e for e in events}
+        if not told:  # the engine stays lit: the vehicle stops and climbs, no touchdown
+            assert "touchdown" not in ev and "engine_cut" not in ev and plant.state()[3] > z0 + 1
+            continue
+        assert ev["engine_cut"].data["reason"] == "final cutoff" and ev["engine_cut"].t == 0.0
+        td = ev["touchdown"].data
+        assert td["vertical_speed"] == pytest.approx(math.sqrt(1.0 + 2 * 9.81 * 0.3), abs=0.02)
+    # higher up the cut waits until the feet come within the height
+    plant = MujocoPlant(s)
+    plant.reset(np.concatenate([[30000.0, 0.0, 0.0, sp.touchdown_height + 2.0, 0.0, 0.0, -1.0],
+                                np.zeros(6)]), 0.0)
+    plant.final_time()
+    events = []
+    hover = np.array([0.0, 0.0, 30000.0 * 9.81, 0.0, 0.0, 0.0])
+    while plant.t < 3.0 and not events:
+        plant.step(hover, 0.02)
+        events += plant.pop_events()
+    assert events[0].event == "engine_cut"
+    assert plant.state()[3] - sp.touchdown_height == pytest.approx(0.5, abs=0.03)
+
+
 def test_toppling_vehicle_is_not_upright():
     """Tilted 40° (beyond the 24° tip-over angle of 9 m legs under a 20 m CoM): it falls over."""
     s = load_scenario(THESIS)

@@ -62,6 +62,14 @@ class PlantSettings:
         Sliding friction coefficient between feet / airframe and the ground.
     cut_engine_at_touchdown : bool
         Shut the engine down at first ground contact.
+    final_cutoff_height : float
+        Terminal engine cutoff, m: from the plan's final time t_f on (the runner tells the
+        plant, :meth:`MuJoCoPlant.final_time`), the engine is shut down as soon as the lowest
+        foot (or the airframe) is within this height of the ground, as a lander's contact
+        probes do (Apollo's hung 1.7 m below the footpads). Without it a vehicle a few
+        centimetres up at t_f, still braking at about twice its weight (the plan's end, which
+        the throttle-rate limit (3.17) cannot unwind in less than seconds), climbs away instead
+        of landing. From 0.5 m at the terminal 1 m/s the free fall ends at 3.3 m/s. 0 disables.
     settle_time_s : float
         The vehicle is settled once it has stayed still (``settle_speed``, ``settle_rate_deg``)
         on the ground for this long after touchdown, s.
@@ -91,6 +99,7 @@ class PlantSettings:
     leg_stroke: float = 1.0
     ground_friction: float = 0.8
     cut_engine_at_touchdown: bool = True
+    final_cutoff_height: float = 0.5
     settle_time_s: float = 0.5
     settle_speed: float = 0.05
     settle_rate_deg: float = 0.5
@@ -113,6 +122,7 @@ PLANT_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "plant.leg_damping": (0.0, None, False),
     "plant.leg_stroke": (0.0, None, True),
     "plant.ground_friction": (0.0, None, False),
+    "plant.final_cutoff_height": (0.0, None, False),
     "plant.settle_time_s": (0.0, None, False),
     "plant.settle_speed": (0.0, None, True),
     "plant.settle_rate_deg": (0.0, None, True),

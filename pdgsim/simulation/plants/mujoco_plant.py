@@ -309,6 +309,7 @@ class MujocoPlant:
         self._t = float(t0)
         self._set_mass_properties(self._mass)
         self.actuators.reset()
+        self._final_cutoff = False
         self._applied = np.zeros(6)
         self._events: list[Event] = []
         self._touchdown: dict[str, Any] | None = None
@@ -406,6 +407,18 @@ class MujocoPlant:
             self.actuators.cut()
             self._applied[0:3] = 0.0
             self._events.append(Event(self._t, "engine_cut", {"reason": reason}))
+
+    def final_time(self) -> None:
+        """The plan's final time has come: from now on the engine is cut once the lowest foot
+        or the airframe is within ``plant.final_cutoff_height`` of the ground (checked now and
+        after every force update; ``engine_cut`` event with reason ``"final cutoff"``)."""
+        self._final_cutoff = self.settings.final_cutoff_height > 0.0
+        self._check_final_cutoff()
+
+    def _check_final_cutoff(self) -> None:
+        if self._final_cutoff and self.actuators.engine_on and self._touchdown is None:
+            if min(self._clearance()) <= self.settings.final_cutoff_height:
+                self.cut_engine("final cutoff")
 
     def settle(self, max_time_s: float = 10.0, step_s: float = 0.02) -> bool:
         """After touchdown, hold the last command until the vehicle settles (or ``max_time_s``).
@@ -577,6 +590,7 @@ class MujocoPlant:
             return
         if self._touchdown is not None and not self._touchdown["settled"]:
             self._check_settled()
+        self._check_final_cutoff()
 
     def _diverge(self, reason: str) -> None:
         self._diverged = True
