@@ -295,3 +295,38 @@ def test_floor_recoverability_row(small_case):
     e_f = float(plan.x[-1, 3]) - float(ctrl.ref.x(t_f)[3])
     assert hz.recover is not None and abs(hz.recover[0] - tau) < 1e-9
     assert reach >= e_f - sol.floor_slack - 1e-4
+
+
+def test_past_t_f_the_horizon_runs_along_a_steady_descent(small_case):
+    """From t_f on the step is h again (not the control sample), and the extended reference
+    keeps the terminal velocity, upright, at hover thrust, its mass burning as ṁ = −α‖F‖ − β
+    (eq. 3.5), integrated here by RK4 from the plan's final mass."""
+    scenario, plan, _ = small_case
+    ctrl = make_controller("funnel-mpc", plan, scenario)
+    t_f = float(plan.t[-1])
+    assert ctrl.step_at(t_f - 0.5 * ctrl.h * ctrl.N) < ctrl.h  # shortened before t_f ...
+    assert ctrl.step_at(t_f) == ctrl.h and ctrl.step_at(t_f + 1.0) == ctrl.h  # ... not after
+    p = ctrl.p
+    tau = np.array([0.5, 1.0, 2.0])
+    x = ctrl.ref.x(t_f + tau)
+    u = ctrl.ref.u(t_f + tau)
+    x_f = plan.x[-1]
+    # (the drag of the descent, left out of the hover thrust, slows it by < 1 mm/s per s)
+    assert np.allclose(x[:, 4:7], x_f[4:7], atol=1e-3 * tau[:, None])
+    assert np.allclose(x[:, 1:4], x_f[1:4] + tau[:, None] * x_f[4:7], atol=1e-3 * tau[:, None]**2)
+    assert np.allclose(x[:, 7:13], 0.0, atol=1e-12)
+    g = np.linalg.norm(p.g)
+    mdot = lambda m: -p.alpha * m * g - p.beta  # noqa: E731
+    t_e = ctrl.ref.t_nodes[ctrl.ref.t_nodes > t_f + 1e-9][:3]
+    for te, mn in zip(t_e, ctrl.ref.x(t_e)[:, 0]):  # the mass at the added nodes: the burn's
+        m, n = float(x_f[0]), 400
+        h = (te - t_f) / n
+        for _ in range(n):
+            k1 = mdot(m)
+            k2 = mdot(m + 0.5 * h * k1)
+            k3 = mdot(m + 0.5 * h * k2)
+            m += h / 6.0 * (k1 + 2 * k2 + 2 * k3 + mdot(m + h * k3))
+        assert mn == pytest.approx(m, rel=1e-9)
+        # hover thrust there, F = −m g, no torque
+        assert np.allclose(ctrl.ref.u(te)[:3], -mn * p.g, rtol=1e-9)
+    assert np.allclose(u[:, 3:6], 0.0)

@@ -24,7 +24,6 @@ import numpy as np
 
 from guidance.discretize import foh_discretize
 from guidance.dynamics import dynamics, jacobians
-from guidance.integrate import rk4_foh
 from guidance.params import ModelParams
 
 
@@ -72,29 +71,36 @@ def horizon_model(x_ref: np.ndarray, u_ref: np.ndarray, h: float, p: ModelParams
 
 
 def extend_reference(t: np.ndarray, x: np.ndarray, u: np.ndarray, duration: float, step: float,
-                     p: ModelParams, substeps: int = 20
+                     p: ModelParams, jump_s: float = 1e-3
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Plan nodes followed by nodes every ``step`` over ``duration`` past t_f: a steady descent.
 
-    Past t_f the reference keeps the terminal velocity, upright and with ω = 0, under the
-    thrust that cancels gravity, F_B = −m g (as a vector in I = B for Θ = 0) for the mass at
-    the previous node (reached by a first-order hold from ū(t_f)), and no torque (the drag of the terminal velocity is left to the feedback).
+    Past t_f the reference keeps the terminal position rate r̄(t) = r̄_f + v̄_f (t − t_f) and
+    velocity v̄_f, upright (Θ = 0) with ω = 0, under the thrust that cancels gravity, F_B = −m g
+    (as a vector in I = B for Θ = 0), with no torque; the mass follows the hover burn of (3.5),
+    ṁ = −α m g − β with g = ‖g‖: m(τ) = (m_f + β/(α g)) e^{−α g τ} − β/(α g). The drag of the
+    terminal velocity is left out (the feedback takes it). The first added node comes
+    ``jump_s`` (1 ms) after t_f, so the reference thrust steps down to hover at t_f and the
+    reference integrated between nodes stays the steady descent: a vehicle still braking at t_f
+    (about twice its weight at the end of the thesis plan, which the throttle-rate limit (3.17)
+    cannot unwind in less than seconds) is asked to descend, not to climb; the MPC's error
+    dynamics carry the step as a defect (c_i of :func:`horizon_model`).
 
     Returns
     -------
     t, x, u : the extended node arrays (the plan's nodes first, unchanged)
     """
     n_ext = max(1, int(np.ceil(duration / step - 1e-9)))
-    t_out, x_out, u_out = [t], [x], [u]
-    xk = np.array(x[-1], float)
-    uk = np.array(u[-1], float)
-    for k in range(n_ext):
-        tk = t[-1] + step * k
-        u_next = np.concatenate([-xk[0] * p.g, np.zeros(3)])  # hover at the mass at t_k
-        seg = rk4_foh(xk, np.array([tk, tk + step]), np.vstack([uk, u_next]), p,
-                      substeps=substeps)
-        xk, uk = seg[-1], u_next
-        t_out.append([tk + step])
-        x_out.append(xk[None])
-        u_out.append(uk[None])
-    return np.concatenate(t_out), np.vstack(x_out), np.vstack(u_out)
+    tau = jump_s + step * np.arange(n_ext)
+    x_f = np.asarray(x[-1], float)
+    g = float(np.linalg.norm(p.g))
+    k = p.alpha * g
+    c = p.beta / k if k > 0.0 else 0.0
+    mass = (x_f[0] + c) * np.exp(-k * tau) - c if k > 0.0 else x_f[0] - p.beta * tau
+    x_ext = np.zeros((n_ext, x_f.size))
+    x_ext[:, 0] = mass
+    x_ext[:, 1:4] = x_f[1:4] + tau[:, None] * x_f[4:7]
+    x_ext[:, 4:7] = x_f[4:7]
+    u_ext = np.zeros((n_ext, np.asarray(u).shape[1]))
+    u_ext[:, 0:3] = -mass[:, None] * np.asarray(p.g, float)[None, :]
+    return (np.concatenate([t, t[-1] + tau]), np.vstack([x, x_ext]), np.vstack([u, u_ext]))

@@ -14,9 +14,9 @@ controller and the MuJoCo plant use.
 The horizon is N steps of h from the current time. Near the end the step shrinks so that the
 horizon ends at the plan's final time t_f (h_t = (t_f − t)/N, not below the control sample, and
 the solves come every h_t): the terminal constraint is then the funnel at t_f, where the landing
-is judged. What still reaches past t_f (the last few samples, and the settling time on MuJoCo: a vehicle
-still airborne at t_f descends on at the terminal velocity and touches down) runs along the
-reference continued as a steady descent
+is judged. From t_f on (the settling time on MuJoCo: a vehicle still airborne at t_f descends
+on and touches down) the step is h again and the horizon runs along the reference continued as a
+steady descent at the terminal velocity
 (:func:`guidance.control.mpc_model.extend_reference`) with Q(t) held at Q(t_f), so the problem
 keeps its structure to the end.
 
@@ -187,7 +187,10 @@ class MPCController:
 
     def step_at(self, t: float) -> float:
         """Step of the horizon at ``t``: h, shortened so that t + N h_t ≤ t_f near the end (never
-        below the control sample)."""
+        below the control sample); h again from t_f on (the horizon then runs along the
+        extended reference)."""
+        if t >= self.t_f - 1e-9:
+            return self.h
         return max(min(self.h, (self.t_f - t) / self.N), self.period)
 
     def solve(self, t: float, x: np.ndarray) -> tuple[MPCSolution, float]:
