@@ -1,6 +1,6 @@
 """Benchmark: time per MPC solve of the closed-loop controllers, and closed-loop flight wall time.
 
-Flies each MPC controller (``funnel-mpc`` N = 4, ``standard-mpc`` N = 10, by default with both
+Flies each MPC controller (``funnel-mpc`` N = 4 and 6, ``standard-mpc`` N = 10, by default with both
 discretisations) ``--flights`` times on the analytic plant from the scenario's initial state with
 the eq. (4.5) disturbances of runs 0, 1, ... (``default_rng([seed, i])``), and prints min / median
 / max over every MPC solve of:
@@ -73,6 +73,8 @@ def main() -> None:
     ap.add_argument("--plan", required=True, help="plan file with a funnel")
     ap.add_argument("--controllers", nargs="+", default=["funnel-mpc", "standard-mpc"])
     ap.add_argument("--discretizations", nargs="+", default=["foh", "euler"])
+    ap.add_argument("--funnel-horizons", nargs="+", type=int, default=[4, 6],
+                    help="funnel-MPC horizons N (the thesis's 4, the default 6)")
     ap.add_argument("--flights", type=int, default=3)
     ap.add_argument("--plants", nargs="*", default=["analytic", "mujoco"])
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
@@ -84,26 +86,27 @@ def main() -> None:
     t_f = float(plan.t[-1])
     print(f"plan: {len(plan.t)} nodes, t_f = {t_f:.2f} s; {scenario.sim.sample_rate_hz:g} Hz "
           f"control; {args.flights} disturbed flights per case (analytic plant)")
-    print(f"{'controller':<14} {'disc':<6} {'solves':>6} | times in ms: min / median / max"
+    print(f"{'controller':<17} {'disc':<6} {'solves':>6} | times in ms: min / median / max"
           f"{'':>14}| iterations   | failed")
-    print(f"{'':<28} | {'update (wall)':^26} | {'update (CPU)':^26} | {'model (wall)':^26} | "
+    print(f"{'':<31} | {'update (wall)':^26} | {'update (CPU)':^26} | {'model (wall)':^26} | "
           f"{'qp (wall)':^26} |")
-    for controller in args.controllers:
-        for disc in args.discretizations:
-            rows = []
-            for i in range(args.flights):
-                solves, _, _ = _fly(scenario, plan, controller, "analytic", i,
-                                    {"discretization": disc})
-                rows.extend(solves[1:] if len(solves) > 1 else solves)  # first builds Clarabel
-            upd = [1e3 * r[0] for r in rows]
-            cpu = [1e3 * r[1] for r in rows]
-            mod = [1e3 * r[2] for r in rows]
-            qp = [1e3 * r[3] for r in rows]
-            its = [r[4] for r in rows]
-            bad = sum(r[5] not in ("Solved", "AlmostSolved") for r in rows)
-            print(f"{controller:<14} {disc:<6} {len(rows):>6} | {_mmm(upd)} | {_mmm(cpu)} | "
-                  f"{_mmm(mod)} | {_mmm(qp)} | {min(its)}/{int(np.median(its))}/{max(its)} | "
-                  f"{bad}")
+    horizons = {"funnel-mpc": args.funnel_horizons, "standard-mpc": [10]}
+    for controller, disc, n in ((c, d, n) for c in args.controllers for n in horizons[c]
+                                for d in args.discretizations):
+        rows = []
+        for i in range(args.flights):
+            solves, _, _ = _fly(scenario, plan, controller, "analytic", i,
+                                {"discretization": disc, "horizon": n})
+            rows.extend(solves[1:] if len(solves) > 1 else solves)  # first builds Clarabel
+        upd = [1e3 * r[0] for r in rows]
+        cpu = [1e3 * r[1] for r in rows]
+        mod = [1e3 * r[2] for r in rows]
+        qp = [1e3 * r[3] for r in rows]
+        its = [r[4] for r in rows]
+        bad = sum(r[5] not in ("Solved", "AlmostSolved") for r in rows)
+        name = f"{controller} N={n}"
+        print(f"{name:<17} {disc:<6} {len(rows):>6} | {_mmm(upd)} | {_mmm(cpu)} | {_mmm(mod)} | "
+              f"{_mmm(qp)} | {min(its)}/{int(np.median(its))}/{max(its)} | {bad}")
     for plant in args.plants:
         for controller in args.controllers:
             solves, wall, res = _fly(scenario, plan, controller, plant, 0, {})
