@@ -172,6 +172,32 @@ def test_horizon_model_predicts_the_nonlinear_flight(small_case):
     assert errs["euler"] > 3 * errs["foh"]
 
 
+def test_linearised_about_the_flown_trajectory_the_model_is_exact(small_case):
+    """Linearised about (x̂, û) the FOH model reproduces the nonlinear step from x̂ (the defect
+    c_i carries it), so about the trajectory actually flown it predicts that flight (RK4 of
+    eq. (3.9) here) to integration accuracy; about the reference, a large error is predicted
+    worse by more than a factor 10 (the second-order terms the real-time iteration removes)."""
+    scenario, plan, _ = small_case
+    ctrl = make_controller("funnel-mpc", plan, scenario)
+    h, n = 0.5, 4
+    tg = 1.0 + h * np.arange(n + 1)
+    xr, ur = ctrl.ref.x(tg), ctrl.ref.u(tg)
+    eta0 = 0.3 * OFFSET
+    xi = np.tile([2e4, -1e4, 5e4, 500.0, -300.0, 100.0], (n + 1, 1))
+    truth = rk4_foh(xr[0] + eta0, tg, ur + xi, ctrl.p, substeps=40)
+    errs = {}
+    for name, x_lin in (("reference", None), ("flown", truth)):
+        m = horizon_model(xr, ur, h, ctrl.p, "foh", substeps=8, x_lin=x_lin,
+                          u_lin=None if x_lin is None else ur + xi)
+        e, worst = eta0, 0.0
+        for i in range(n):
+            e = m.A[i] @ e + m.Bm[i] @ xi[i] + m.Bp[i] @ xi[i + 1] + m.c[i]
+            worst = max(worst, float(np.abs((xr[i + 1] + e) - truth[i + 1])[1:4].max()))
+        errs[name] = worst
+    assert errs["flown"] < 1e-3
+    assert errs["reference"] > 10 * errs["flown"]
+
+
 def test_tilt_soc_is_inside_the_tilt_cone():
     """‖(φ, θ)‖ ≤ θ_max implies cos φ cos θ ≥ cos θ_max (the inner SOC for (3.12))."""
     th = np.linspace(0.0, 2 * np.pi, 721)
@@ -282,7 +308,8 @@ def test_floor_recoverability_row(small_case):
     (a triple integrator, recomputed here from the plan nodes)."""
     scenario, plan, _ = small_case
     t_f = float(plan.t[-1])
-    ctrl, hz, sol = _low_start(small_case, t_f - 3.0, -3.0, horizon=2, step_s=1.0)
+    ctrl, hz, sol = _low_start(small_case, t_f - 3.0, -3.0, horizon=2, step_s=1.0,
+                               final_reach_s=0.0)  # the horizon ends before t_f
     assert sol.ok, sol.status
     tau = t_f - (t_f - 3.0 + 2 * 1.0)
     k = int(np.searchsorted(plan.t, t_f - 1.0, side="right")) - 1
@@ -306,6 +333,11 @@ def test_past_t_f_the_horizon_runs_along_a_steady_descent(small_case):
     t_f = float(plan.t[-1])
     assert ctrl.step_at(t_f - 0.5 * ctrl.h * ctrl.N) < ctrl.h  # shortened before t_f ...
     assert ctrl.step_at(t_f) == ctrl.h and ctrl.step_at(t_f + 1.0) == ctrl.h  # ... not after
+    n, reach = ctrl.N, ctrl.settings.final_reach_s
+    assert reach == 6.0
+    for left in (0.5 * reach, reach, 1.5 * reach):  # [mpc] final_reach_s: end at t_f
+        want = left / n if left <= reach else min(ctrl.h, left / n)
+        assert ctrl.step_at(t_f - left) == pytest.approx(max(want, ctrl.period))
     p = ctrl.p
     tau = np.array([0.5, 1.0, 2.0])
     x = ctrl.ref.x(t_f + tau)

@@ -40,8 +40,22 @@ class HorizonModel:
 
 
 def horizon_model(x_ref: np.ndarray, u_ref: np.ndarray, h: float, p: ModelParams,
-                  method: str = "foh", substeps: int = 2) -> HorizonModel:
+                  method: str = "foh", substeps: int = 2, x_lin: np.ndarray | None = None,
+                  u_lin: np.ndarray | None = None) -> HorizonModel:
     """Error dynamics about the reference samples ``x_ref``, ``u_ref`` on a grid of step ``h``.
+
+    The dynamics are linearised about (``x_lin``, ``u_lin``) when given (e.g. the previous MPC
+    solution, shifted to this grid: a real-time iteration), else about the reference itself.
+    The error coordinates stay η = x − x̄, ξ = u − ū: with x̂, û the linearisation point,
+
+        η_{i+1} = A_i η_i + B⁻_i ξ_i + B⁺_i ξ_{i+1} + c_i,
+        c_i = F_i(x̂_i, û) − x̄_{i+1} − A_i (x̂_i − x̄_i) − B⁻_i (û_i − ū_i) − B⁺_i (û_{i+1} − ū_{i+1}),
+
+    with A, B the Jacobians of the step map F_i at (x̂, û) (FOH: the nonlinear state reached
+    from x̂_i under the FOH of û; Euler: x̂_i + h f(x̂_i, û_i), taken relative to the reference's
+    own Euler step so that c = 0 at x̂ = x̄ as in the thesis). The linearisation along the
+    reference is exact for small errors only: from the thesis (4.4) entry its prediction of a
+    5 s horizon lands 1.4 m lower than the nonlinear model does (docs/mpc).
 
     Parameters
     ----------
@@ -50,6 +64,7 @@ def horizon_model(x_ref: np.ndarray, u_ref: np.ndarray, h: float, p: ModelParams
     p : ModelParams
     method : ``"foh"`` or ``"euler"`` (module docstring)
     substeps : RK4 steps per interval of the FOH discretisation
+    x_lin, u_lin : (N+1, 13), (N+1, 6) linearisation point, or None (the reference)
 
     Returns
     -------
@@ -57,17 +72,32 @@ def horizon_model(x_ref: np.ndarray, u_ref: np.ndarray, h: float, p: ModelParams
     """
     x_ref = np.asarray(x_ref, float)
     u_ref = np.asarray(u_ref, float)
+    about = x_lin is not None
+    x_hat = np.asarray(x_lin, float) if about else x_ref
+    u_hat = np.asarray(u_lin, float) if about else u_ref
     n = x_ref.shape[0] - 1
     if method == "euler":
-        a_c, b_c = jacobians(x_ref[:-1], u_ref[:-1], p)
+        a_c, b_c = jacobians(x_hat[:-1], u_hat[:-1], p)
         A = np.eye(x_ref.shape[1]) + h * a_c
         Bm = h * b_c
-        return HorizonModel(x_ref, u_ref, A, Bm, np.zeros_like(Bm), np.zeros((n, x_ref.shape[1])))
+        c = np.zeros((n, x_ref.shape[1]))
+        if about:
+            step = x_hat[:-1] + h * dynamics(x_hat[:-1], u_hat[:-1], p)
+            step_ref = x_ref[:-1] + h * dynamics(x_ref[:-1], u_ref[:-1], p)
+            c = (step - step_ref - np.einsum("nij,nj->ni", A, x_hat[:-1] - x_ref[:-1])
+                 - np.einsum("nij,nj->ni", Bm, u_hat[:-1] - u_ref[:-1]))
+        return HorizonModel(x_ref, u_ref, A, Bm, np.zeros_like(Bm), c)
     if method != "foh":
         raise ValueError(f"unknown discretisation {method!r}")
-    disc = foh_discretize(x_ref, u_ref, n * h, lambda x, u: dynamics(x, u, p),
+    disc = foh_discretize(x_hat, u_hat, n * h, lambda x, u: dynamics(x, u, p),
                           lambda x, u: jacobians(x, u, p), substeps=substeps)
-    return HorizonModel(x_ref, u_ref, disc.A, disc.Bm, disc.Bp, disc.defect(x_ref))
+    c = disc.x_next - x_ref[1:]
+    if about:
+        du = u_hat - u_ref
+        c = c - (np.einsum("nij,nj->ni", disc.A, x_hat[:-1] - x_ref[:-1])
+                 + np.einsum("nij,nj->ni", disc.Bm, du[:-1])
+                 + np.einsum("nij,nj->ni", disc.Bp, du[1:]))
+    return HorizonModel(x_ref, u_ref, disc.A, disc.Bm, disc.Bp, c)
 
 
 def extend_reference(t: np.ndarray, x: np.ndarray, u: np.ndarray, duration: float, step: float,

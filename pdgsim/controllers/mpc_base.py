@@ -151,6 +151,8 @@ class MPCController:
         self._next_solve = -math.inf
         self._sol_t: np.ndarray | None = None  # grid of the last good solution
         self._sol_u: np.ndarray | None = None
+        self._sol_x: np.ndarray | None = None  # its predicted states x_0 … x_N
+        self._sol_h = 0.0  # and its step
         self._mode = "mpc"  # "mpc" | "funnel" | "aborted"
         self._u_last: np.ndarray | None = None
         self.limiter.reset()
@@ -159,8 +161,11 @@ class MPCController:
         """The problem data at time ``t`` from the measured state ``x``."""
         h = self.step_at(t)
         t_grid = t + h * np.arange(self.N + 1)
-        model = horizon_model(self.ref.x(t_grid), self.ref.u(t_grid), h, self.p,
-                              self.method, substeps=max(1, math.ceil(h / RK4_STEP_S)))
+        x_ref, u_ref = self.ref.x(t_grid), self.ref.u(t_grid)
+        x_lin, u_lin = self._linearisation_point(t_grid, x, x_ref, u_ref)
+        model = horizon_model(x_ref, u_ref, h, self.p, self.method,
+                              substeps=max(1, math.ceil(h / RK4_STEP_S)), x_lin=x_lin,
+                              u_lin=u_lin)
         m = self.problem.M
         # the altitude floor: no predicted point up to t_f below the plan's final altitude
         z_floor = np.where(t_grid[1:] <= self.t_f + 1e-9, self.z_floor, -np.inf)
@@ -174,6 +179,19 @@ class MPCController:
                        c=model.c, h=h, hold_s=self.period, u_prev=self._u_last, z_floor=z_floor,
                        recover=recover,
                        **self._cost_and_terminal(t_grid))
+
+    def _linearisation_point(self, t_grid: np.ndarray, x: np.ndarray, x_ref: np.ndarray,
+                             u_ref: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """(x̂, û) on ``t_grid`` for ``[mpc] linearize = "previous"``: the last good solution's
+        errors (η, ξ) interpolated onto the new grid (held past its end) about the reference,
+        x̂_0 the measured state; (None, None) for ``"reference"`` or before a first solution."""
+        if self.settings.linearize != "previous" or self._sol_x is None:
+            return None, None
+        tu, tx = self._sol_t, self._sol_t[0] + self._sol_h * np.arange(len(self._sol_x))
+        x_lin = x_ref + foh(tx, self._sol_x - self.ref.x(tx), t_grid)
+        x_lin[0] = x
+        u_lin = u_ref + foh(tu, self._sol_u - self.ref.u(tu), t_grid[:u_ref.shape[0]])
+        return x_lin, u_lin
 
     def _jerk_margin(self, t: float) -> float:
         """Throttle-rate margin over [t, t_f], N/s: Ḟ_max less the fastest rise of the
@@ -191,7 +209,10 @@ class MPCController:
         extended reference)."""
         if t >= self.t_f - 1e-9:
             return self.h
-        return max(min(self.h, (self.t_f - t) / self.N), self.period)
+        left = self.t_f - t
+        if left <= self.settings.final_reach_s + 1e-9:  # [mpc] final_reach_s: end at t_f
+            return max(left / self.N, self.period)
+        return max(min(self.h, left / self.N), self.period)
 
     def solve(self, t: float, x: np.ndarray) -> tuple[MPCSolution, float]:
         """One MPC solve at ``t`` (model time returned separately)."""
@@ -232,6 +253,7 @@ class MPCController:
             if sol.ok:
                 self._sol_t = t + h_t * np.arange(sol.u.shape[0])
                 self._sol_u = sol.u
+                self._sol_x, self._sol_h = sol.x, h_t
                 self._mode = "mpc"
             else:
                 fb = self.settings.fallback

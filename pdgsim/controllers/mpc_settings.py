@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 #: Discretisations of the LTV error dynamics (guidance.control.mpc_qp).
 DISCRETIZATIONS = ("foh", "euler")
+#: Linearisation points of the error dynamics (guidance.control.mpc_model.horizon_model).
+LINEARIZATIONS = ("reference", "previous")
 #: What the controller flies when an MPC solve fails.
 FALLBACKS = ("previous", "funnel", "abort")
 #: Terminal constraint handling.
@@ -37,6 +39,13 @@ class MPCSettings:
     resolve_every_s : float or None
         Time between MPC solves, s; default one step h (every node). ``0`` solves at every
         control sample.
+    final_reach_s : float
+        Within this time of the plan's final time t_f the horizon ends at t_f: its N steps are
+        (t_f − t)/N (longer than h at first, then shrinking), so the landing's terminal set and
+        the final braking are in view while the throttle-rate limit (3.17) still leaves time
+        to prepare for them (default 6 s: with ``linearize = "previous"`` MuJoCo with rate
+        limits lands 20/20 from the (4.4) entry, 18/20 with 0, docs/mpc); ``0``: only when
+        N h would reach past t_f (steps never above h).
     terminal_weight : float
         w_N of eq. (3.87).
     input_weight : float
@@ -47,6 +56,11 @@ class MPCSettings:
     discretization : str
         ``"foh"`` (exact first-order hold of the linearisation, default) or ``"euler"`` (forward
         Euler, the thesis).
+    linearize : str
+        Where the error dynamics are linearised: ``"previous"`` (default) about the last good
+        solution shifted to the new grid (a real-time iteration: from the thesis (4.4) entry
+        the reference's linearisation predicts a 5 s horizon 1.4 m higher than the nonlinear
+        model flies it), ``"reference"`` along the reference (the thesis).
     terminal : str
         ``"soft"`` (default): the terminal constraint x_N ∈ ε_Q(t_N) (or X_N) is relaxed by a
         slack σ ≥ 0 with the exact penalty ``terminal_penalty``·σ, so a start outside the funnel
@@ -85,11 +99,13 @@ class MPCSettings:
     horizon: int | None = None
     step_s: float | None = None
     resolve_every_s: float | None = None
+    final_reach_s: float = 6.0
     terminal_weight: float = 10.0
     input_weight: float = 1.0
     state_weights: _13 = (1e-4, 1e-2, 1e-2, 1e-2, 0.25, 0.25, 0.25, 100.0, 100.0, 100.0,
                           400.0, 400.0, 400.0)
     discretization: str = "foh"
+    linearize: str = "previous"
     terminal: str = "soft"
     terminal_penalty: float = 1.0e3
     soft_state_constraints: bool = True
@@ -108,6 +124,7 @@ MPC_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "mpc.horizon": (1, 200, False),
     "mpc.step_s": (0.0, None, True),
     "mpc.resolve_every_s": (0.0, None, False),
+    "mpc.final_reach_s": (0.0, None, False),
     "mpc.terminal_weight": (0.0, None, False),
     "mpc.input_weight": (0.0, None, False),
     "mpc.terminal_penalty": (0.0, None, True),
@@ -124,6 +141,7 @@ def check_mpc_settings(s: MPCSettings) -> tuple[str, str] | None:
     """The first invalid choice of ``s`` as (key, reason), or None when all are valid."""
     for key, value, allowed in (("discretization", s.discretization, DISCRETIZATIONS),
                                 ("terminal", s.terminal, TERMINALS),
+                                ("linearize", s.linearize, LINEARIZATIONS),
                                 ("fallback", s.fallback, FALLBACKS)):
         if value not in allowed:
             return f"mpc.{key}", f"must be one of {', '.join(map(repr, allowed))} (got {value!r})"
