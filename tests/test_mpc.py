@@ -348,7 +348,9 @@ def test_past_t_f_the_horizon_runs_along_a_steady_descent(small_case):
     assert np.allclose(x[:, 1:4], x_f[1:4] + tau[:, None] * x_f[4:7], atol=1e-3 * tau[:, None]**2)
     assert np.allclose(x[:, 7:13], 0.0, atol=1e-12)
     g = np.linalg.norm(p.g)
-    mdot = lambda m: -p.alpha * m * g - p.beta  # noqa: E731
+
+    def mdot(m):
+        return -p.alpha * m * g - p.beta
     t_e = ctrl.ref.t_nodes[ctrl.ref.t_nodes > t_f + 1e-9][:3]
     for te, mn in zip(t_e, ctrl.ref.x(t_e)[:, 0]):  # the mass at the added nodes: the burn's
         m, n = float(x_f[0]), 400

@@ -416,9 +416,9 @@ class MujocoPlant:
         self._check_final_cutoff()
 
     def _check_final_cutoff(self) -> None:
-        if self._final_cutoff and self.actuators.engine_on and self._touchdown is None:
-            if min(self._clearance()) <= self.settings.final_cutoff_height:
-                self.cut_engine("final cutoff")
+        if (self._final_cutoff and self.actuators.engine_on and self._touchdown is None
+                and min(self._clearance()) <= self.settings.final_cutoff_height):
+            self.cut_engine("final cutoff")
 
     def settle(self, max_time_s: float = 10.0, step_s: float = 0.02) -> bool:
         """After touchdown, hold the last command until the vehicle settles (or ``max_time_s``).
