@@ -1,8 +1,10 @@
 """What funnel-MPC (3.87) and standard MPC (3.88) share as controllers of the runner.
 
 At every MPC update (by default every step h = the plan's node spacing, ``[mpc]
-resolve_every_s``) the controller linearises and discretises the error dynamics along the
-reference over the horizon (:mod:`guidance.control.mpc_model`), writes the numbers into its
+resolve_every_s``) the controller linearises and discretises the error dynamics over the
+horizon (:mod:`guidance.control.mpc_model`) about the last good solution shifted to the new grid
+(``[mpc] linearize = "previous"``, a real-time iteration) or along the reference (``"reference"``,
+the thesis; also before the first solution), writes the numbers into its
 fixed-structure problem (:class:`guidance.control.mpc_qp.LTVMPC`, Clarabel, structure built
 once) and solves it from the measured state, with the rate limits (3.17) from the control now
 applied. Between solves the command is the first-order hold of the MPC solution (its mean over
@@ -11,10 +13,10 @@ and, with ``[control] rate_limits = true``, rate limited by the same
 :class:`~pdgsim.controllers.limiter.CommandLimiter` (the plant's actuator model) the funnel
 controller and the MuJoCo plant use.
 
-The horizon is N steps of h from the current time. Near the end the step shrinks so that the
-horizon ends at the plan's final time t_f (h_t = (t_f − t)/N, not below the control sample, and
-the solves come every h_t): the terminal constraint is then the funnel at t_f, where the landing
-is judged. From t_f on (the settling time on MuJoCo: a vehicle still airborne at t_f descends
+The horizon is N steps of h from the current time. Within ``[mpc] final_reach_s`` of the plan's
+final time t_f (or once N h reaches past it) the horizon ends at t_f: h_t = (t_f − t)/N, not
+below the control sample, and the solves come every h_t: the terminal constraint is then the
+funnel at t_f, where the landing is judged. From t_f on (the settling time on MuJoCo: a vehicle still airborne at t_f descends
 on and touches down) the step is h again and the horizon runs along the reference continued as a
 steady descent at the terminal velocity
 (:func:`guidance.control.mpc_model.extend_reference`) with Q(t) held at Q(t_f), so the problem
