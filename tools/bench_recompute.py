@@ -125,6 +125,13 @@ def main() -> None:
     print("SCvx iterations          min / median / max:",
           stats(r["scvx_iterations"] for r in recs).replace(" s", ""))
     print("(3.89) SDP (Clarabel)    min / median / max:", stats(r["sdp_time_s"] for r in ok))
+    print("(3.89) data (Q_max, R_max, A_i, B_i):      ",
+          stats(r.get("funnel_data_time_s") for r in ok))
+    print("(3.89) conic data (FunnelSDP):             ", stats(r["sdp_build_time_s"] for r in ok))
+    print("(3.89) shrink + certificate:               ",
+          stats(r.get("certificate_time_s") for r in ok))
+    print("(3.89) Clarabel solves per recomputation:  ",
+          stats(r.get("sdp_solves") for r in ok).replace(" s", ""))
     print("(3.89) total (setup+γ+SDP+certificate):    ", stats(r["funnel_time_s"] for r in ok))
     print("whole recomputation      min / median / max:", stats(r["wall_time_s"] for r in recs))
     print("period (N1 - 1 nodes)    min / median / max:", stats(r["period_s"] for r in recs))

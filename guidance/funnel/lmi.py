@@ -466,6 +466,17 @@ class FunnelSDP:
                                        "tol_min": 1e-7})
         self.clarabel_attempts = ((default, sequential, regularised) if not with_channels
                                   else (equilibrated, default, sequential, regularised))
+        #: a quick solve for real-time use (the recomputation's (3.89)): no iterative
+        #: refinement of the KKT solves. Profiled on the N1 = 4, γ = 0 SDPs of a recomputed
+        #: flight, Clarabel's interior-point iterations are all of the time (data, conic
+        #: assembly and certificate < 0.03 s): 15-18 iterations of about 50 ms, each factorising
+        #: and solving a KKT system of 3400 rows with the dense 91×91 ... 351×351 blocks of the
+        #: PSD cones. Without refinement an iteration costs about 30 % less and the points pass
+        #: the certificate; at tolerance 1e-5 or 1e-6 (3 fewer iterations) they miss it by
+        #: 1e-5 to 3e-3 on the invariance LMIs, so the tolerance stays. The caller re-solves
+        #: with :attr:`clarabel_attempts` when a quick point misses the certificate.
+        self.quick_attempts = (("quick", {"static_regularization_constant": 1e-7,
+                                          "iterative_refinement_enable": False}), default)
 
     # ------------------------------------------------------------------ data for one solve
 
@@ -517,7 +528,8 @@ class FunnelSDP:
                     self.on_retry(f"{status} after {sol.iterations} its; retrying {name}")
                 st = clarabel.DefaultSettings()
                 st.verbose = verbose
-                st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = max(tol, opts.get("tol_min", 0.0))
+                st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = opts.get(
+                    "tol", max(tol, opts.get("tol_min", 0.0)))
                 st.max_iter = max_iter
                 st.direct_solve_method = opts.get("direct_solve_method", self.direct_method)
                 st.chordal_decomposition_enable = self.chordal
@@ -529,6 +541,8 @@ class FunnelSDP:
                     st.equilibrate_max_iter = opts["equilibrate_max_iter"]
                 if "max_step_fraction" in opts:
                     st.max_step_fraction = opts["max_step_fraction"]
+                if "iterative_refinement_enable" in opts:
+                    st.iterative_refinement_enable = opts["iterative_refinement_enable"]
                 sol = clarabel.DefaultSolver(P, self.q, A, b, self.cones, st).solve()
                 status = str(sol.status)
                 if status not in ("NumericalError", "InsufficientProgress"):

@@ -55,7 +55,10 @@ class ShortHorizonSettings:
     robust : impose (3.86) (False: the nominal (3.75), for comparison)
     multipliers : ``"channels"`` / ``"single"`` (:mod:`guidance.funnel.multipliers`, γ sampled)
         or ``"none"`` (γ = 0: channel-free 13×13 LMIs, the linearisation, no sampling)
-    tol : Clarabel tolerance
+    tol : Clarabel tolerance of the full-accuracy solve
+    quick : solve first with :attr:`guidance.funnel.lmi.FunnelSDP.quick_attempts` (tolerance
+        1e-5, no iterative refinement: the real-time setting); the full-accuracy attempts only
+        when its point misses the certificate
     """
 
     w_q: float = 15.0
@@ -65,6 +68,7 @@ class ShortHorizonSettings:
     robust: bool = True
     multipliers: str = "channels"
     tol: float = 1e-7
+    quick: bool = True
 
 
 @dataclass(frozen=True)
@@ -76,7 +80,11 @@ class ShortFunnel:
     t : (n,) node times;  Q : (n, 13, 13);  Y, K : (n, 6, 13), K_i = Y_i Q_i⁻¹
     gamma : (n, n_o) the γ used;  certified : every LMI passed the eigenvalue check
     entry : sqrt(diag Q_1), the entry half-widths;  status : solver status
-    sdp_time_s : Clarabel time;  gamma_time_s : sampling time;  total_time_s : everything
+    sdp_time_s : Clarabel time (every solve);  gamma_time_s : sampling time
+    problem_time_s : the data (discretisation, A_i, B_i, Q_max, R_max (3.59)/(3.62), scaling)
+    build_time_s : the conic data (FunnelSDP);  check_time_s : shrink into the bounds and the
+    certificate;  solves : Clarabel solves made (2 when the quick point missed the certificate)
+    total_time_s : everything
     """
 
     t: np.ndarray
@@ -91,6 +99,9 @@ class ShortFunnel:
     gamma_time_s: float
     build_time_s: float
     total_time_s: float
+    problem_time_s: float = 0.0
+    check_time_s: float = 0.0
+    solves: int = 1
 
     @property
     def entry(self) -> np.ndarray:
@@ -136,6 +147,7 @@ def short_horizon_funnel(
                         terminal=terminal)
     sc = fp.scaling
     tg = time.perf_counter()
+    problem_time = tg - t0
     if settings.multipliers == "none":
         mult, gamma = None, np.zeros((len(t), 1))
     else:
@@ -154,16 +166,27 @@ def short_horizon_funnel(
                     w_q0=1.0, w_q=settings.w_q, disturbance=dist, lambda_w=settings.lambda_w,
                     margin=funnel.lmi_margin, speed_bound=fp.v_bound)
     build_time = time.perf_counter() - tb
-    sol = sdp.solve(gamma, fp.Qmax_h, tol=settings.tol)
-    sol = _shrink_into_bounds(sol, fp.Qmax_h, fp.Rh, fp.v_bound, lambda _m: None)
-    mats = lmi_matrices(t, sol, gamma, fp.Ah, fp.Bh, fp.Rh, fp.Qmax_h, mult, funnel.alpha,
-                        disturbance=dist, lambda_w=settings.lambda_w, speed_bound=fp.v_bound)
-    cert = check_certificate(mats, funnel.certificate_tol)
+    sdp_time = check_time = 0.0
+    solves = 0
+    for attempts in ((sdp.quick_attempts,) if settings.quick else ()) + (None,):
+        sol = sdp.solve(gamma, fp.Qmax_h, tol=settings.tol, attempts=attempts)
+        sdp_time += sol.solve_time_s
+        solves += 1
+        tc = time.perf_counter()
+        sol = _shrink_into_bounds(sol, fp.Qmax_h, fp.Rh, fp.v_bound, lambda _m: None)
+        mats = lmi_matrices(t, sol, gamma, fp.Ah, fp.Bh, fp.Rh, fp.Qmax_h, mult, funnel.alpha,
+                            disturbance=dist, lambda_w=settings.lambda_w,
+                            speed_bound=fp.v_bound)
+        cert = check_certificate(mats, funnel.certificate_tol)
+        check_time += time.perf_counter() - tc
+        if cert.passed:
+            break
     Q, Y, K = physical_funnel(sol, sc, fp.mask)
     return ShortFunnel(t=t, Q=Q, Y=Y, K=K, gamma=gamma, certified=bool(cert.passed),
                        worst_margin=float(cert.worst_margin), status=sol.status,
-                       sdp_time_s=sol.solve_time_s, gamma_time_s=gamma_time,
-                       build_time_s=build_time, total_time_s=time.perf_counter() - t0)
+                       sdp_time_s=sdp_time, gamma_time_s=gamma_time,
+                       build_time_s=build_time, total_time_s=time.perf_counter() - t0,
+                       problem_time_s=problem_time, check_time_s=check_time, solves=solves)
 
 
 __all__ = ["FunnelInfeasible", "FunnelSolveFailed", "ShortFunnel", "ShortHorizonSettings",

@@ -210,7 +210,8 @@ class RecomputeController:
             info["reason"] = f"funnel (3.89): {exc}"
             return None, info
         info.update(sdp_time_s=sf.sdp_time_s, sdp_build_time_s=sf.build_time_s,
-                    gamma_time_s=sf.gamma_time_s,
+                    gamma_time_s=sf.gamma_time_s, funnel_data_time_s=sf.problem_time_s,
+                    certificate_time_s=sf.check_time_s, sdp_solves=sf.solves,
                     funnel_time_s=sf.total_time_s, sdp_status=sf.status,
                     certified=sf.certified, certificate_margin=sf.worst_margin,
                     entry=sf.entry.tolist(), t_final=float(t_new[-1]))
