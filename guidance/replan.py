@@ -124,6 +124,21 @@ def tail_guess(t_ref: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, start: i
     return Trajectory(x=x, u=np.array(u_ref[start:], float), s=s)
 
 
+def resampled_guess(reference, t_final: float, t_now: float, x_meas: np.ndarray,
+                    nodes: int) -> Trajectory:
+    """Warm start on the re-plan's own node grid: the reference flown (a
+    :class:`guidance.funnel.reference.DenseReference`) sampled at ``nodes`` equally spaced
+    times from ``t_now`` to its final time, node 0 replaced by the measured (or predicted)
+    state. Unlike :func:`tail_guess` its nodes sit where the re-planned ones will (at the same
+    final time), also when ``t_now`` is between the reference's nodes (a delay-compensated
+    re-plan)."""
+    s = max(float(t_final) - float(t_now), 1e-3 * max(1.0, float(t_final)))
+    tau = float(t_now) + s * np.linspace(0.0, 1.0, nodes)
+    x = np.array(reference.x(tau), float)
+    x[0] = x_meas
+    return Trajectory(x=x, u=np.array(reference.u(tau), float), s=s)
+
+
 def replan(problem: LandingProblem, guess: Trajectory, cones: FunnelCones | None,
            settings: SCvxSettings) -> SCvxResult:
     """SCvx on the re-plan problem, warm started from ``guess`` (thesis Algorithm 2, line 4).
@@ -136,4 +151,5 @@ def replan(problem: LandingProblem, guess: Trajectory, cones: FunnelCones | None
     return scvx(ReplanProblem(base, cones), settings)
 
 
-__all__ = ["FunnelCones", "ReplanProblem", "funnel_cones", "replan", "tail_guess"]
+__all__ = ["FunnelCones", "ReplanProblem", "funnel_cones", "replan", "resampled_guess",
+           "tail_guess"]

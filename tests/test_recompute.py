@@ -126,7 +126,7 @@ class FakeClock:
 def test_measured_latency_delays_the_switch_by_the_time_measured(small_case):
     scenario, plan, _ = small_case
     latency = 0.3
-    cfg = dataclasses.replace(SETTINGS, latency="measured")
+    cfg = dataclasses.replace(SETTINGS, latency="measured", predict=False)
     ctrl = RecomputeController(plan, scenario, settings=cfg, clock=FakeClock(latency))
     ref = FunnelController(plan, scenario)
     dt = 1.0 / scenario.sim.sample_rate_hz
@@ -146,6 +146,38 @@ def test_measured_latency_delays_the_switch_by_the_time_measured(small_case):
     assert t == pytest.approx(latency, abs=dt)
     assert ctrl.final_time == pytest.approx(ctrl.records[0]["t_final"])
     assert np.abs(upd.u - ref.update(t, x).u).max() > 1e-6  # now the new law
+
+
+def test_delay_compensation_replans_from_the_state_reached_at_the_switch(small_case):
+    """``predict``: the re-plan starts at t0 + L̂ from the state the analytic plant (no
+    disturbance) reaches under the old law, and applies then, though it 'took' only 0.05 s."""
+    scenario, plan, _ = small_case
+    lead = 0.2
+    cfg = dataclasses.replace(SETTINGS, latency="measured", predict=True, latency_guess_s=lead)
+    ctrl = RecomputeController(plan, scenario, settings=cfg, clock=FakeClock(0.05))
+    first = ctrl.update(0.0, plan.x[0])
+    rec = ctrl.records[0]
+    assert "reason" not in rec and rec["predicted_latency_s"] == lead
+    assert rec["latency_s"] == pytest.approx(lead)
+    assert not any(not isinstance(e, str) and e[0] == "recompute_applied" for e in first.events)
+    # independent: the offline funnel law (FunnelController) flown on the analytic plant
+    ref, plant = FunnelController(plan, scenario), make_plant("analytic", scenario)
+    plant.reset(plan.x[0], 0.0)
+    dt = 1.0 / scenario.sim.sample_rate_hz
+    t = 0.0
+    while t < lead - 1e-9:
+        h = min(dt, lead - t)
+        plant.step(ref.update(t, plant.state()).u, h)
+        t += h
+    new_law = ctrl._pending.law
+    assert new_law.t[0] == pytest.approx(lead)
+    scale = np.maximum(np.abs(plant.state()), 1.0)
+    np.testing.assert_allclose(new_law.x[0] / scale, plant.state() / scale, atol=1e-4)
+    upd = None
+    for k in range(1, int(round(lead / dt)) + 1):
+        upd = ctrl.update(k * dt, plant.state())
+    applied = [e for e in upd.events if not isinstance(e, str) and e[0] == "recompute_applied"]
+    assert applied and applied[0][1]["latency_s"] == pytest.approx(lead)
 
 
 def test_zero_latency_flight_lands_and_logs_each_recomputation(small_case):

@@ -24,6 +24,22 @@ passed in simulated time, the old law flying meanwhile; ``"fixed"`` after ``late
 recomputation node reached while the previous result is still pending is skipped
 (``recompute_skipped``). The wall clock is injectable (``clock=``) so tests can use a fake one.
 
+Delay compensation (``recompute.predict``, default on): a result computed from the state
+measured at t but applied at t + L starts from a state the vehicle has left, and its first
+command is not what the (rate-limited) actuators hold then; the switch is a jump. So the
+re-plan starts from the state predicted at t + L̂ (the analytic model under the law flown and
+the command limiter, sample by sample) and the result applies at t + L̂, or when it is ready if
+later. L̂: 0 (``"zero"``), ``latency_s`` (``"fixed"``), 1.2 × the longest of the last three
+measured recomputations (``"measured"``; ``latency_guess_s`` before the first).
+
+Fallback (``recompute.relax``, default on): when SCvx does not converge, it is run once more
+without the recursive-feasibility cones and without the planner margins (speed and (3.17)
+rates at their real limits instead of (1 − margin) ×), flagged ``relaxed`` on ``/pdg/solver``;
+only if that fails too is the recomputation a failure. Measured on the thesis case: from the
+plan's node 21 (9 nodes left) a 0.01 rad/s error in ω_x, or +0.01 in ω_y, leaves the problem
+with the 25 % rate margins infeasible (virtual control stays), and without them it converges in
+3 iterations; the cones of a funnel flown far from its centre can likewise leave no room.
+
 The new reference's final time is announced as :attr:`RecomputeController.final_time` (the
 runner ends the flight there). Logged per recomputation on ``/pdg/solver``: SCvx iterations and
 time, SDP time, γ time, entry half-widths, latency applied, certificate.
@@ -34,6 +50,7 @@ Actuator limits as the ``funnel`` controller: saturation always, the (3.17) rate
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -42,13 +59,14 @@ from typing import Any
 import numpy as np
 
 from guidance.control.funnel_feedback import FunnelLaw, funnel_law
+from guidance.dynamics import dynamics
 from guidance.funnel.feasible import InfeasibleReference
 from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed
 from guidance.funnel.settings import FunnelSettings
 from guidance.funnel.short_horizon import ShortHorizonSettings, short_horizon_funnel
 from guidance.landing import landing_problem
 from guidance.params import model_params
-from guidance.replan import funnel_cones, replan, tail_guess
+from guidance.replan import funnel_cones, replan, resampled_guess
 from guidance.scvx import SCvxSettings
 from pdgsim.controllers.base import ControlUpdate
 from pdgsim.controllers.limiter import CommandLimiter, coming_hold
@@ -163,24 +181,53 @@ class RecomputeController:
     def _due(self) -> bool:
         return self._N - 1 - self._next_node >= self._cfg.last_margin
 
+    def _predicted_latency(self) -> float:
+        """L̂, the latency the next result is expected to take (module docstring)."""
+        cfg = self._cfg
+        if not cfg.predict or cfg.latency == "zero":
+            return 0.0
+        if cfg.latency == "fixed":
+            return float(cfg.latency_s)
+        walls = [r["wall_time_s"] for r in self.records[-3:]]
+        return 1.2 * max(walls) if walls else float(cfg.latency_guess_s)
+
+    def _predict(self, t: float, x: np.ndarray, horizon: float) -> np.ndarray:
+        """The state at ``t + horizon`` under the law flown, on the analytic model (3.9):
+        the controller's own samples (law, limiter on a copy of its actuator state, command
+        held over each sample) with RK4 steps of one sample."""
+        law, p = self._law, self._p
+        limiter = copy.deepcopy(self._limiter)
+        xk, tk, t_end = np.array(x, float), float(t), float(t) + horizon
+        while tk < t_end - 1e-9:
+            h = min(self._period, t_end - tk)
+            b = min(tk + self._period, float(law.t[-1]))
+            u_ff = foh_hold_mean(law.t, law.u, tk, b) if b > tk else None
+            u, _, _ = limiter.apply(law.law.control(tk, xk, u_ff)[0], h)
+            k1 = dynamics(xk, u, p)
+            k2 = dynamics(xk + 0.5 * h * k1, u, p)
+            k3 = dynamics(xk + 0.5 * h * k2, u, p)
+            k4 = dynamics(xk + h * k3, u, p)
+            xk = xk + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            tk += h
+        return xk
+
     def _recompute(self, t: float, x: np.ndarray) -> tuple[_Law | None, dict[str, Any]]:
-        """Algorithm 2, lines 4-7, at global node ``self._next_node`` from state ``x``."""
+        """Algorithm 2, lines 4-7, at global node ``self._next_node`` from state ``x`` at ``t``
+        (the measured state, or the one predicted at the time the result will apply)."""
         cfg, sc, law = self._cfg, self._sc, self._law
         i = self._next_node
         n = self._N - i
         info: dict[str, Any] = {"recompute": True, "recompute_index": self._count,
                                 "recompute_node": i, "nodes": n}
-        local = min(i - law.first, len(law.t) - 1)
-        guess = tail_guess(law.t, law.x, law.u, local, t, x)
-        if len(guess.x) != n:  # the flown law is shorter (cannot happen with node bookkeeping)
-            raise RuntimeError(f"tail of {len(guess.x)} nodes for {n} remaining")
+        # warm start and cone centres on the re-plan's node grid (the reference flown resampled
+        # from t to its final time): its nodes sit at the times of the re-planned ones
+        guess = resampled_guess(law.law.reference, float(law.t[-1]), t, x, n)
         cones = None
         if cfg.cones:
-            m = min(cfg.n1, n, len(law.t) - local)
-            centers = law.x[local: local + m].copy()
-            Qs = law.Q[local: local + m].copy()
-            centers[0] = law.law.reference.x(t)
-            Qs[0] = law.law.shape(t)[0]
+            m = min(cfg.n1, n)
+            tau = t + guess.s * np.linspace(0.0, 1.0, n)[:m]
+            centers = np.array(law.law.reference.x(tau), float)
+            Qs = np.stack([law.law.shape(tk)[0] for tk in tau])
             cones = funnel_cones(x, centers, Qs)
             info["cone_radius"] = float(cones.radius[0]) if len(cones.radius) else 1.0
         pr = sc.planner
@@ -189,8 +236,15 @@ class RecomputeController:
                                   throttle_rate_margin=pr.throttle_rate_margin,
                                   gimbal_rate_margin=pr.gimbal_rate_margin)
         res = replan(problem, guess, cones, self._scvx)
-        info.update(scvx_status=res.status, scvx_iterations=res.iterations,
-                    scvx_time_s=res.solve_time_s)
+        scvx_time, scvx_its = res.solve_time_s, res.iterations
+        if not res.converged and cfg.relax:  # the fallback (module docstring)
+            plain = landing_problem(sc.vehicle, sc.environment, sc.constraints, x,
+                                    sc.terminal_state(), n)
+            res = replan(plain, guess, None, self._scvx)
+            scvx_time += res.solve_time_s
+            scvx_its += res.iterations
+            info["relaxed"] = True
+        info.update(scvx_status=res.status, scvx_iterations=scvx_its, scvx_time_s=scvx_time)
         if not res.converged:
             info["reason"] = f"SCvx did not converge ({res.status})"
             return None, info
@@ -243,10 +297,14 @@ class RecomputeController:
                 self._next_node += cfg.n1 - 1
                 continue
             start = self._clock()
-            new, rec = self._recompute(t, x)
+            lead = self._predicted_latency()
+            x_start = self._predict(t, x, lead) if lead > 0.0 else x
+            new, rec = self._recompute(t + lead, x_start)
             elapsed = self._clock() - start
-            latency = {"zero": 0.0, "measured": elapsed, "fixed": cfg.latency_s}[cfg.latency]
+            latency = {"zero": 0.0, "measured": max(elapsed, lead),
+                       "fixed": cfg.latency_s}[cfg.latency]
             rec.update(t=float(t), wall_time_s=elapsed, latency_s=latency,
+                       predicted_latency_s=lead,
                        period_s=float(law.node_time(self._next_node + cfg.n1 - 1)
                                       - law.node_time(self._next_node)))
             self.records.append(rec)

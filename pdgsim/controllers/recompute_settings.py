@@ -37,6 +37,13 @@ class RecomputeSettings:
     latency : ``"zero"`` (the thesis: results apply at once), ``"measured"`` (default: after the
         measured wall time, in simulated time) or ``"fixed"`` (after ``latency_s``)
     latency_s : latency of ``"fixed"``, s
+    predict : delay compensation: re-plan from the state predicted (analytic model, the law
+        flown, the command limiter) at the time the result will apply, t + L̂, and apply it then
+        (or when it is ready, if later); L̂ = ``latency_s`` (``"fixed"``), 0 (``"zero"``), or
+        for ``"measured"`` 1.2 × the longest of the last three recomputations
+        (``latency_guess_s`` before the first)
+    latency_guess_s : L̂ of the first recomputation with ``latency = "measured"``, s
+    relax : when SCvx fails, re-plan once more without the cones and the planner margins
     cones : impose the recursive-feasibility cones (first N1 re-planned nodes inside the funnel
         flown) in the re-plan
     tail : funnel past the N1 solved nodes: ``"offline"`` (the plan's funnel at the same global
@@ -52,6 +59,9 @@ class RecomputeSettings:
     gamma_samples: int = 100
     latency: str = "measured"
     latency_s: float = 0.0
+    predict: bool = True
+    latency_guess_s: float = 1.0
+    relax: bool = True
     cones: bool = True
     tail: str = "offline"
 
@@ -65,6 +75,7 @@ RECOMPUTE_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "recompute.disturbance_scale": (0.0, None, False),
     "recompute.gamma_samples": (1, 1_000_000, False),
     "recompute.latency_s": (0.0, 3600.0, False),
+    "recompute.latency_guess_s": (0.0, 3600.0, False),
 }
 
 #: String keys and their accepted values.
