@@ -168,6 +168,8 @@ def simulate(
         if plan.has_funnel:
             logger.funnel_nodes(t0, plan.t, plan.x, plan.Q, plan.alpha)
     q_rr = None if plan.Q is None else np.asarray(plan.Q, float)[:, 1:4, 1:4]
+    #: a controller that flies its own funnels gives their position block Q_rr(t)
+    flown = getattr(controller, "funnel_position_shape", None)
     clock = _Clock(realtime)
     events: list[dict[str, Any]] = []
     reason, k, k_grid, t = "", 0, 0, t0
@@ -232,7 +234,9 @@ def simulate(
                     logger.disturbance(t, disturbance(t))
                 if k % thrust_every == 0:
                     logger.thrust(t, u_applied, engine)
-                    if q_rr is not None:  # the funnel's position projection now (Q linear)
+                    if flown is not None:  # the funnel the controller flies (a re-planner)
+                        logger.funnel_slice(t, np.asarray(upd.x_ref, float)[1:4], flown(t))
+                    elif q_rr is not None:  # the funnel's position projection now (Q linear)
                         logger.funnel_slice(t, np.asarray(upd.x_ref, float)[1:4],
                                             foh(plan.t, q_rr, t))
             for ev in upd.events:  # a name, or (name, data) with fields for /pdg/events

@@ -212,3 +212,48 @@ def test_bad_recompute_input_exits_2(small_case, tmp_path, capsys, override, key
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert key in err and len(err.splitlines()) == 1
+
+
+def test_scene_slice_draws_the_funnel_flown_not_the_plans(small_case, tmp_path):
+    """/pdg/scene ``funnel_now`` on a recompute run: the position block of the (3.89) funnel
+    of the law applied, linear between its node times (rebuilt here from ``ctrl.laws``), not
+    the plan's."""
+    import json
+
+    from mcap.reader import make_reader
+
+    from pdgsim.files.log import RunLogger
+    from pdgsim.runner import run_metadata
+
+    scenario, plan, _ = small_case
+    ctrl = RecomputeController(plan, scenario, settings=SETTINGS)
+    out = tmp_path / "run.mcap"
+    meta = run_metadata(scenario, "analytic", "recompute", 0, plan)
+    with RunLogger(out, meta, plan_nodes={"t": plan.t, "x": plan.x, "u": plan.u}) as logger:
+        simulate(scenario, plan, ctrl, make_plant("analytic", scenario), logger, x0=plan.x[0])
+    slices = []
+    with open(out, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=["/pdg/scene"]):
+            for e in json.loads(message.data)["entities"]:
+                if e["id"] == "funnel_now":
+                    ts = e["timestamp"]["sec"] + 1e-9 * e["timestamp"]["nsec"]
+                    sph = e["spheres"][0]
+                    slices.append((ts, np.array([sph["size"][k] for k in "xyz"]) / 2.0))
+    assert len(slices) > 10
+    checked = 0
+    for ts, half in slices:
+        on = [law for law in ctrl.laws[1:] if law[0] <= ts + 1e-9]
+        if not on:
+            continue
+        _, t_nodes, _, Q = on[-1]
+        if not t_nodes[0] <= ts <= t_nodes[len(Q) - 1]:
+            continue  # past the solved nodes (the tail funnel)
+        q_rr = np.array([[np.interp(ts, t_nodes[:len(Q)], Q[:, 1 + a, 1 + b]) for b in range(3)]
+                         for a in range(3)])
+        want = np.sqrt(np.linalg.eigvalsh(q_rr))
+        np.testing.assert_allclose(np.sort(half), want, rtol=1e-6)
+        plan_rr = np.array([[np.interp(ts, plan.t, plan.Q[:, 1 + a, 1 + b]) for b in range(3)]
+                            for a in range(3)])
+        assert np.abs(np.sort(half) - np.sqrt(np.linalg.eigvalsh(plan_rr))).max() > 1e-3 * want.max()
+        checked += 1
+    assert checked > 5

@@ -12,8 +12,12 @@ the period.
     python tools/bench_recompute.py [--plan plan.npz]
         [--flights 1] [--latency zero] [--multipliers none] [--plots DIR]
 
-(This file stands in for the ``recompute`` section of tools/bench_controllers.py, which was not
-in main when it was written.)
+This is the ``recompute`` part of the controller benchmarks: tools/bench_controllers.py times
+the MPC controllers' solves (its per-solve fields do not exist for a recomputation, whose parts
+are SCvx, the (3.89) data, Clarabel and the certificate), so the recomputation times live here
+rather than as a second copy of a flight loop there. Per (3.89): the data (Q_max, R_max, A_i,
+B_i), the conic data (FunnelSDP), the Clarabel solves (the quick attempt, and the full-accuracy
+one when the quick point misses the certificate), shrink + certificate.
 """
 
 from __future__ import annotations

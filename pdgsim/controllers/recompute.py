@@ -331,6 +331,12 @@ class RecomputeController:
         law = self._law
         self.laws.append((float(t), law.t, law.x, law.Q[:law.solved]))
 
+    def funnel_position_shape(self, t: float) -> np.ndarray:
+        """Q_rr(t), the position block of the funnel flown now (the latest applied law's: the
+        (3.89) funnel on its solved nodes, its tail past them); the runner draws it on
+        ``/pdg/scene`` instead of the plan's."""
+        return self._law.law.shape(t)[0][1:4, 1:4]
+
     # ------------------------------------------------------------------ control
     def update(self, t: float, x: np.ndarray) -> ControlUpdate:
         """Recompute when due, then the funnel law of the reference flown, limited."""
