@@ -30,15 +30,17 @@ command is not what the (rate-limited) actuators hold then; the switch is a jump
 re-plan starts from the state predicted at t + L̂ (the analytic model under the law flown and
 the command limiter, sample by sample) and the result applies at t + L̂, or when it is ready if
 later. L̂: 0 (``"zero"``), ``latency_s`` (``"fixed"``), 1.2 × the longest of the last three
-measured recomputations (``"measured"``; ``latency_guess_s`` before the first).
+measured recomputations (``"measured"``; ``latency_guess_s`` before the first), at most the
+recomputation's period.
 
-Fallback (``recompute.relax``, default on): when SCvx does not converge, it is run once more
-without the recursive-feasibility cones and without the planner margins (speed and (3.17)
-rates at their real limits instead of (1 − margin) ×), flagged ``relaxed`` on ``/pdg/solver``;
-only if that fails too is the recomputation a failure. Measured on the thesis case: from the
-plan's node 21 (9 nodes left) a 0.01 rad/s error in ω_x, or +0.01 in ω_y, leaves the problem
-with the 25 % rate margins infeasible (virtual control stays), and without them it converges in
-3 iterations; the cones of a funnel flown far from its centre can likewise leave no room.
+Fallback (``recompute.relax``, default off): when SCvx does not converge with the
+recursive-feasibility cones, it is run once more without them (``relaxed`` on
+``/pdg/solver``). Measured, analytic plant, zero latency, on the three campaign runs that miss
+the ω criterion: 0/3 land with it, 2/3 without (as before it existed); the cone-free re-plans
+converge but their references end worse. Dropping the planner margins in the fallback as well
+(late 9-node re-plans that fail with the 25 % rate margins converge without them) was worse
+still: references at the real rate limits leave the feedback no room (17/20 over the
+campaign). So a failed re-plan keeps the law flown, as the thesis says.
 
 The new reference's final time is announced as :attr:`RecomputeController.final_time` (the
 runner ends the flight there). Logged per recomputation on ``/pdg/solver``: SCvx iterations and
@@ -181,15 +183,18 @@ class RecomputeController:
     def _due(self) -> bool:
         return self._N - 1 - self._next_node >= self._cfg.last_margin
 
-    def _predicted_latency(self) -> float:
-        """L̂, the latency the next result is expected to take (module docstring)."""
+    def _predicted_latency(self, period: float) -> float:
+        """L̂, the latency the next result is expected to take (module docstring), at most
+        ``period`` (the recomputation's own N1 − 1 nodes: a result that takes longer is skipped
+        past anyway, and a prediction further ahead only adds model error)."""
         cfg = self._cfg
         if not cfg.predict or cfg.latency == "zero":
             return 0.0
         if cfg.latency == "fixed":
             return float(cfg.latency_s)
         walls = [r["wall_time_s"] for r in self.records[-3:]]
-        return 1.2 * max(walls) if walls else float(cfg.latency_guess_s)
+        lead = 1.2 * max(walls) if walls else float(cfg.latency_guess_s)
+        return min(lead, period)
 
     def _predict(self, t: float, x: np.ndarray, horizon: float) -> np.ndarray:
         """The state at ``t + horizon`` under the law flown, on the analytic model (3.9):
@@ -237,10 +242,8 @@ class RecomputeController:
                                   gimbal_rate_margin=pr.gimbal_rate_margin)
         res = replan(problem, guess, cones, self._scvx)
         scvx_time, scvx_its = res.solve_time_s, res.iterations
-        if not res.converged and cfg.relax:  # the fallback (module docstring)
-            plain = landing_problem(sc.vehicle, sc.environment, sc.constraints, x,
-                                    sc.terminal_state(), n)
-            res = replan(plain, guess, None, self._scvx)
+        if not res.converged and cfg.relax and cones is not None:  # the fallback (docstring)
+            res = replan(problem, guess, None, self._scvx)
             scvx_time += res.solve_time_s
             scvx_its += res.iterations
             info["relaxed"] = True
@@ -297,16 +300,16 @@ class RecomputeController:
                 self._next_node += cfg.n1 - 1
                 continue
             start = self._clock()
-            lead = self._predicted_latency()
+            period = float(law.node_time(self._next_node + cfg.n1 - 1)
+                           - law.node_time(self._next_node))
+            lead = self._predicted_latency(period)
             x_start = self._predict(t, x, lead) if lead > 0.0 else x
             new, rec = self._recompute(t + lead, x_start)
             elapsed = self._clock() - start
             latency = {"zero": 0.0, "measured": max(elapsed, lead),
                        "fixed": cfg.latency_s}[cfg.latency]
             rec.update(t=float(t), wall_time_s=elapsed, latency_s=latency,
-                       predicted_latency_s=lead,
-                       period_s=float(law.node_time(self._next_node + cfg.n1 - 1)
-                                      - law.node_time(self._next_node)))
+                       predicted_latency_s=lead, period_s=period)
             self.records.append(rec)
             self._count += 1
             self._next_node += cfg.n1 - 1

@@ -43,7 +43,8 @@ class RecomputeSettings:
         for ``"measured"`` 1.2 × the longest of the last three recomputations
         (``latency_guess_s`` before the first)
     latency_guess_s : L̂ of the first recomputation with ``latency = "measured"``, s
-    relax : when SCvx fails, re-plan once more without the cones and the planner margins
+    relax : when SCvx fails with the cones, re-plan once more without them (default off:
+        measured to cost landings, see the controller)
     cones : impose the recursive-feasibility cones (first N1 re-planned nodes inside the funnel
         flown) in the re-plan
     tail : funnel past the N1 solved nodes: ``"offline"`` (the plan's funnel at the same global
@@ -61,7 +62,7 @@ class RecomputeSettings:
     latency_s: float = 0.0
     predict: bool = True
     latency_guess_s: float = 1.0
-    relax: bool = True
+    relax: bool = False
     cones: bool = True
     tail: str = "offline"
 
