@@ -174,7 +174,7 @@ def test_delay_compensation_replans_from_the_state_reached_at_the_switch(small_c
     scale = np.maximum(np.abs(plant.state()), 1.0)
     np.testing.assert_allclose(new_law.x[0] / scale, plant.state() / scale, atol=1e-4)
     upd = None
-    for k in range(1, int(round(lead / dt)) + 1):
+    for k in range(1, round(lead / dt) + 1):
         upd = ctrl.update(k * dt, plant.state())
     applied = [e for e in upd.events if not isinstance(e, str) and e[0] == "recompute_applied"]
     assert applied and applied[0][1]["latency_s"] == pytest.approx(lead)
@@ -254,6 +254,7 @@ def test_scene_slice_draws_the_funnel_flown_not_the_plans(small_case, tmp_path):
         np.testing.assert_allclose(np.sort(half), want, rtol=1e-6)
         plan_rr = np.array([[np.interp(ts, plan.t, plan.Q[:, 1 + a, 1 + b]) for b in range(3)]
                             for a in range(3)])
-        assert np.abs(np.sort(half) - np.sqrt(np.linalg.eigvalsh(plan_rr))).max() > 1e-3 * want.max()
+        plan_half = np.sqrt(np.linalg.eigvalsh(plan_rr))
+        assert np.abs(np.sort(half) - plan_half).max() > 1e-3 * want.max()
         checked += 1
     assert checked > 5

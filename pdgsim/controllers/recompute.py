@@ -352,7 +352,8 @@ class RecomputeController:
         b = min(t + self._period, float(law.t[-1]))
         u_ff = foh_hold_mean(law.t, law.u, t, b) if b > t else None
         u_law, x_ref, u_ref, V = law.law.control(t, x, u_ff)
-        u, saturated, limited = self._limiter.apply(u_law, coming_hold(t, self.final_time, self._period))
+        hold = coming_hold(t, self.final_time, self._period)
+        u, saturated, limited = self._limiter.apply(u_law, hold)
         self._t_prev = float(t)
         events.extend(self._limiter.onsets(saturated, limited))
         status = "saturated" if saturated else "rate_limited" if limited else "ok"
