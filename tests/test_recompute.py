@@ -126,7 +126,7 @@ class FakeClock:
 def test_measured_latency_delays_the_switch_by_the_time_measured(small_case):
     scenario, plan, _ = small_case
     latency = 0.3
-    cfg = dataclasses.replace(SETTINGS, latency="measured")
+    cfg = dataclasses.replace(SETTINGS, latency="measured", predict=False)
     ctrl = RecomputeController(plan, scenario, settings=cfg, clock=FakeClock(latency))
     ref = FunnelController(plan, scenario)
     dt = 1.0 / scenario.sim.sample_rate_hz
@@ -146,6 +146,38 @@ def test_measured_latency_delays_the_switch_by_the_time_measured(small_case):
     assert t == pytest.approx(latency, abs=dt)
     assert ctrl.final_time == pytest.approx(ctrl.records[0]["t_final"])
     assert np.abs(upd.u - ref.update(t, x).u).max() > 1e-6  # now the new law
+
+
+def test_delay_compensation_replans_from_the_state_reached_at_the_switch(small_case):
+    """``predict``: the re-plan starts at t0 + L̂ from the state the analytic plant (no
+    disturbance) reaches under the old law, and applies then, though it 'took' only 0.05 s."""
+    scenario, plan, _ = small_case
+    lead = 0.2
+    cfg = dataclasses.replace(SETTINGS, latency="measured", predict=True, latency_guess_s=lead)
+    ctrl = RecomputeController(plan, scenario, settings=cfg, clock=FakeClock(0.05))
+    first = ctrl.update(0.0, plan.x[0])
+    rec = ctrl.records[0]
+    assert "reason" not in rec and rec["predicted_latency_s"] == lead
+    assert rec["latency_s"] == pytest.approx(lead)
+    assert not any(not isinstance(e, str) and e[0] == "recompute_applied" for e in first.events)
+    # independent: the offline funnel law (FunnelController) flown on the analytic plant
+    ref, plant = FunnelController(plan, scenario), make_plant("analytic", scenario)
+    plant.reset(plan.x[0], 0.0)
+    dt = 1.0 / scenario.sim.sample_rate_hz
+    t = 0.0
+    while t < lead - 1e-9:
+        h = min(dt, lead - t)
+        plant.step(ref.update(t, plant.state()).u, h)
+        t += h
+    new_law = ctrl._pending.law
+    assert new_law.t[0] == pytest.approx(lead)
+    scale = np.maximum(np.abs(plant.state()), 1.0)
+    np.testing.assert_allclose(new_law.x[0] / scale, plant.state() / scale, atol=1e-4)
+    upd = None
+    for k in range(1, round(lead / dt) + 1):
+        upd = ctrl.update(k * dt, plant.state())
+    applied = [e for e in upd.events if not isinstance(e, str) and e[0] == "recompute_applied"]
+    assert applied and applied[0][1]["latency_s"] == pytest.approx(lead)
 
 
 def test_zero_latency_flight_lands_and_logs_each_recomputation(small_case):
@@ -180,3 +212,49 @@ def test_bad_recompute_input_exits_2(small_case, tmp_path, capsys, override, key
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert key in err and len(err.splitlines()) == 1
+
+
+def test_scene_slice_draws_the_funnel_flown_not_the_plans(small_case, tmp_path):
+    """/pdg/scene ``funnel_now`` on a recompute run: the position block of the (3.89) funnel
+    of the law applied, linear between its node times (rebuilt here from ``ctrl.laws``), not
+    the plan's."""
+    import json
+
+    from mcap.reader import make_reader
+
+    from pdgsim.files.log import RunLogger
+    from pdgsim.runner import run_metadata
+
+    scenario, plan, _ = small_case
+    ctrl = RecomputeController(plan, scenario, settings=SETTINGS)
+    out = tmp_path / "run.mcap"
+    meta = run_metadata(scenario, "analytic", "recompute", 0, plan)
+    with RunLogger(out, meta, plan_nodes={"t": plan.t, "x": plan.x, "u": plan.u}) as logger:
+        simulate(scenario, plan, ctrl, make_plant("analytic", scenario), logger, x0=plan.x[0])
+    slices = []
+    with open(out, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=["/pdg/scene"]):
+            for e in json.loads(message.data)["entities"]:
+                if e["id"] == "funnel_now":
+                    ts = e["timestamp"]["sec"] + 1e-9 * e["timestamp"]["nsec"]
+                    sph = e["spheres"][0]
+                    slices.append((ts, np.array([sph["size"][k] for k in "xyz"]) / 2.0))
+    assert len(slices) > 10
+    checked = 0
+    for ts, half in slices:
+        on = [law for law in ctrl.laws[1:] if law[0] <= ts + 1e-9]
+        if not on:
+            continue
+        _, t_nodes, _, Q = on[-1]
+        if not t_nodes[0] <= ts <= t_nodes[len(Q) - 1]:
+            continue  # past the solved nodes (the tail funnel)
+        q_rr = np.array([[np.interp(ts, t_nodes[:len(Q)], Q[:, 1 + a, 1 + b]) for b in range(3)]
+                         for a in range(3)])
+        want = np.sqrt(np.linalg.eigvalsh(q_rr))
+        np.testing.assert_allclose(np.sort(half), want, rtol=1e-6)
+        plan_rr = np.array([[np.interp(ts, plan.t, plan.Q[:, 1 + a, 1 + b]) for b in range(3)]
+                            for a in range(3)])
+        plan_half = np.sqrt(np.linalg.eigvalsh(plan_rr))
+        assert np.abs(np.sort(half) - plan_half).max() > 1e-3 * want.max()
+        checked += 1
+    assert checked > 5

@@ -24,6 +24,24 @@ passed in simulated time, the old law flying meanwhile; ``"fixed"`` after ``late
 recomputation node reached while the previous result is still pending is skipped
 (``recompute_skipped``). The wall clock is injectable (``clock=``) so tests can use a fake one.
 
+Delay compensation (``recompute.predict``, default on): a result computed from the state
+measured at t but applied at t + L starts from a state the vehicle has left, and its first
+command is not what the (rate-limited) actuators hold then; the switch is a jump. So the
+re-plan starts from the state predicted at t + L̂ (the analytic model under the law flown and
+the command limiter, sample by sample) and the result applies at t + L̂, or when it is ready if
+later. L̂: 0 (``"zero"``), ``latency_s`` (``"fixed"``), 1.2 × the longest of the last three
+measured recomputations (``"measured"``; ``latency_guess_s`` before the first), at most the
+recomputation's period.
+
+Fallback (``recompute.relax``, default off): when SCvx does not converge with the
+recursive-feasibility cones, it is run once more without them (``relaxed`` on
+``/pdg/solver``). Measured, analytic plant, zero latency, on the three campaign runs that miss
+the ω criterion: 0/3 land with it, 2/3 without (as before it existed); the cone-free re-plans
+converge but their references end worse. Dropping the planner margins in the fallback as well
+(late 9-node re-plans that fail with the 25 % rate margins converge without them) was worse
+still: references at the real rate limits leave the feedback no room (17/20 over the
+campaign). So a failed re-plan keeps the law flown, as the thesis says.
+
 The new reference's final time is announced as :attr:`RecomputeController.final_time` (the
 runner ends the flight there). Logged per recomputation on ``/pdg/solver``: SCvx iterations and
 time, SDP time, γ time, entry half-widths, latency applied, certificate.
@@ -34,6 +52,7 @@ Actuator limits as the ``funnel`` controller: saturation always, the (3.17) rate
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -42,13 +61,14 @@ from typing import Any
 import numpy as np
 
 from guidance.control.funnel_feedback import FunnelLaw, funnel_law
+from guidance.dynamics import dynamics
 from guidance.funnel.feasible import InfeasibleReference
 from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed
 from guidance.funnel.settings import FunnelSettings
 from guidance.funnel.short_horizon import ShortHorizonSettings, short_horizon_funnel
 from guidance.landing import landing_problem
 from guidance.params import model_params
-from guidance.replan import funnel_cones, replan, tail_guess
+from guidance.replan import funnel_cones, replan, resampled_guess
 from guidance.scvx import SCvxSettings
 from pdgsim.controllers.base import ControlUpdate
 from pdgsim.controllers.limiter import CommandLimiter, coming_hold
@@ -163,24 +183,56 @@ class RecomputeController:
     def _due(self) -> bool:
         return self._N - 1 - self._next_node >= self._cfg.last_margin
 
+    def _predicted_latency(self, period: float) -> float:
+        """L̂, the latency the next result is expected to take (module docstring), at most
+        ``period`` (the recomputation's own N1 − 1 nodes: a result that takes longer is skipped
+        past anyway, and a prediction further ahead only adds model error)."""
+        cfg = self._cfg
+        if not cfg.predict or cfg.latency == "zero":
+            return 0.0
+        if cfg.latency == "fixed":
+            return float(cfg.latency_s)
+        walls = [r["wall_time_s"] for r in self.records[-3:]]
+        lead = 1.2 * max(walls) if walls else float(cfg.latency_guess_s)
+        return min(lead, period)
+
+    def _predict(self, t: float, x: np.ndarray, horizon: float) -> np.ndarray:
+        """The state at ``t + horizon`` under the law flown, on the analytic model (3.9):
+        the controller's own samples (law, limiter on a copy of its actuator state, command
+        held over each sample) with RK4 steps of one sample."""
+        law, p = self._law, self._p
+        limiter = copy.deepcopy(self._limiter)
+        xk, tk, t_end = np.array(x, float), float(t), float(t) + horizon
+        while tk < t_end - 1e-9:
+            h = min(self._period, t_end - tk)
+            b = min(tk + self._period, float(law.t[-1]))
+            u_ff = foh_hold_mean(law.t, law.u, tk, b) if b > tk else None
+            u, _, _ = limiter.apply(law.law.control(tk, xk, u_ff)[0], h)
+            k1 = dynamics(xk, u, p)
+            k2 = dynamics(xk + 0.5 * h * k1, u, p)
+            k3 = dynamics(xk + 0.5 * h * k2, u, p)
+            k4 = dynamics(xk + h * k3, u, p)
+            xk = xk + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            tk += h
+        return xk
+
     def _recompute(self, t: float, x: np.ndarray) -> tuple[_Law | None, dict[str, Any]]:
-        """Algorithm 2, lines 4-7, at global node ``self._next_node`` from state ``x``."""
+        """Algorithm 2, lines 4-7, at global node ``self._next_node`` from state ``x`` at ``t``
+        (the measured state, or the one predicted at the time the result will apply)."""
         cfg, sc, law = self._cfg, self._sc, self._law
         i = self._next_node
         n = self._N - i
         info: dict[str, Any] = {"recompute": True, "recompute_index": self._count,
                                 "recompute_node": i, "nodes": n}
-        local = min(i - law.first, len(law.t) - 1)
-        guess = tail_guess(law.t, law.x, law.u, local, t, x)
-        if len(guess.x) != n:  # the flown law is shorter (cannot happen with node bookkeeping)
-            raise RuntimeError(f"tail of {len(guess.x)} nodes for {n} remaining")
+        # warm start and cone centres on the re-plan's node grid (the reference flown resampled
+        # from t to its final time): its nodes sit at the times of the re-planned ones
+        guess = resampled_guess(law.law.reference, float(law.t[-1]), t, x, n)
         cones = None
         if cfg.cones:
-            m = min(cfg.n1, n, len(law.t) - local)
-            centers = law.x[local: local + m].copy()
-            Qs = law.Q[local: local + m].copy()
-            centers[0] = law.law.reference.x(t)
-            Qs[0] = law.law.shape(t)[0]
+            m = min(cfg.n1, n)
+            tau = t + guess.s * np.linspace(0.0, 1.0, n)[:m]
+            centers = np.array(law.law.reference.x(tau), float)
+            Qs = np.stack([law.law.shape(tk)[0] for tk in tau])
             cones = funnel_cones(x, centers, Qs)
             info["cone_radius"] = float(cones.radius[0]) if len(cones.radius) else 1.0
         pr = sc.planner
@@ -189,8 +241,13 @@ class RecomputeController:
                                   throttle_rate_margin=pr.throttle_rate_margin,
                                   gimbal_rate_margin=pr.gimbal_rate_margin)
         res = replan(problem, guess, cones, self._scvx)
-        info.update(scvx_status=res.status, scvx_iterations=res.iterations,
-                    scvx_time_s=res.solve_time_s)
+        scvx_time, scvx_its = res.solve_time_s, res.iterations
+        if not res.converged and cfg.relax and cones is not None:  # the fallback (docstring)
+            res = replan(problem, guess, None, self._scvx)
+            scvx_time += res.solve_time_s
+            scvx_its += res.iterations
+            info["relaxed"] = True
+        info.update(scvx_status=res.status, scvx_iterations=scvx_its, scvx_time_s=scvx_time)
         if not res.converged:
             info["reason"] = f"SCvx did not converge ({res.status})"
             return None, info
@@ -210,7 +267,8 @@ class RecomputeController:
             info["reason"] = f"funnel (3.89): {exc}"
             return None, info
         info.update(sdp_time_s=sf.sdp_time_s, sdp_build_time_s=sf.build_time_s,
-                    gamma_time_s=sf.gamma_time_s,
+                    gamma_time_s=sf.gamma_time_s, funnel_data_time_s=sf.problem_time_s,
+                    certificate_time_s=sf.check_time_s, sdp_solves=sf.solves,
                     funnel_time_s=sf.total_time_s, sdp_status=sf.status,
                     certified=sf.certified, certificate_margin=sf.worst_margin,
                     entry=sf.entry.tolist(), t_final=float(t_new[-1]))
@@ -242,12 +300,16 @@ class RecomputeController:
                 self._next_node += cfg.n1 - 1
                 continue
             start = self._clock()
-            new, rec = self._recompute(t, x)
+            period = float(law.node_time(self._next_node + cfg.n1 - 1)
+                           - law.node_time(self._next_node))
+            lead = self._predicted_latency(period)
+            x_start = self._predict(t, x, lead) if lead > 0.0 else x
+            new, rec = self._recompute(t + lead, x_start)
             elapsed = self._clock() - start
-            latency = {"zero": 0.0, "measured": elapsed, "fixed": cfg.latency_s}[cfg.latency]
+            latency = {"zero": 0.0, "measured": max(elapsed, lead),
+                       "fixed": cfg.latency_s}[cfg.latency]
             rec.update(t=float(t), wall_time_s=elapsed, latency_s=latency,
-                       period_s=float(law.node_time(self._next_node + cfg.n1 - 1)
-                                      - law.node_time(self._next_node)))
+                       predicted_latency_s=lead, period_s=period)
             self.records.append(rec)
             self._count += 1
             self._next_node += cfg.n1 - 1
@@ -272,6 +334,12 @@ class RecomputeController:
         law = self._law
         self.laws.append((float(t), law.t, law.x, law.Q[:law.solved]))
 
+    def funnel_position_shape(self, t: float) -> np.ndarray:
+        """Q_rr(t), the position block of the funnel flown now (the latest applied law's: the
+        (3.89) funnel on its solved nodes, its tail past them); the runner draws it on
+        ``/pdg/scene`` instead of the plan's."""
+        return self._law.law.shape(t)[0][1:4, 1:4]
+
     # ------------------------------------------------------------------ control
     def update(self, t: float, x: np.ndarray) -> ControlUpdate:
         """Recompute when due, then the funnel law of the reference flown, limited."""
@@ -284,7 +352,8 @@ class RecomputeController:
         b = min(t + self._period, float(law.t[-1]))
         u_ff = foh_hold_mean(law.t, law.u, t, b) if b > t else None
         u_law, x_ref, u_ref, V = law.law.control(t, x, u_ff)
-        u, saturated, limited = self._limiter.apply(u_law, coming_hold(t, self.final_time, self._period))
+        hold = coming_hold(t, self.final_time, self._period)
+        u, saturated, limited = self._limiter.apply(u_law, hold)
         self._t_prev = float(t)
         events.extend(self._limiter.onsets(saturated, limited))
         status = "saturated" if saturated else "rate_limited" if limited else "ok"
