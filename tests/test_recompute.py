@@ -27,7 +27,8 @@ from pdgsim.simulation.plants import make_plant
 from tests.conftest import SCENARIOS, SMALL
 
 #: N = 5: N1 = 3 recomputes at nodes 0 and 2 (the thesis's margin of 8 would leave none).
-SETTINGS = RecomputeSettings(n1=3, last_margin=1, latency="zero")
+#: The thesis's inner loop, the funnel law (the tests compare with FunnelController's).
+SETTINGS = RecomputeSettings(n1=3, last_margin=1, latency="zero", inner="law")
 
 
 def _problem(scenario, x, n):
@@ -190,6 +191,38 @@ def test_zero_latency_flight_lands_and_logs_each_recomputation(small_case):
         assert "reason" not in r, r.get("reason")
         assert r["scvx_iterations"] >= 1 and r["sdp_time_s"] > 0 and len(r["entry"]) == 13
     assert result.t_end == pytest.approx(ctrl.final_time)
+    goal = np.asarray(scenario.target.position)
+    assert np.linalg.norm(result.x_final[1:4] - goal) < 4.0
+
+
+def test_mpc_inner_loop_flies_each_new_reference_with_one_actuator_state(small_case):
+    """recompute.inner = "mpc": after every applied recomputation the funnel-MPC flown is built
+    on that law (its final time, its funnel Q at the nodes), it continues with the same command
+    limiter, and the flight is an MPC flight (MPC solves logged) that lands."""
+    scenario, plan, _ = small_case
+    ctrl = RecomputeController(plan, scenario, rate_limits=True,
+                               settings=dataclasses.replace(SETTINGS, inner="mpc"))
+    limiter = ctrl._mpc.limiter
+    seen, solves = [], 0
+    inner_update = ctrl.update
+
+    def update(t, x):
+        nonlocal solves
+        upd = inner_update(t, x)
+        solves += bool(upd.info.get("solved"))
+        seen.append((ctrl._mpc, ctrl._law))
+        return upd
+
+    ctrl.update = update
+    result = _fly(scenario, plan, ctrl)
+    mpcs = {id(m): (m, law) for m, law in seen}
+    # latency zero: the first recomputation applies at t_0, before the first command
+    assert len(mpcs) == len([r for r in ctrl.records if "reason" not in r]) >= 2
+    for mpc, law in mpcs.values():
+        assert mpc.limiter is limiter  # one actuator state across the switches
+        assert mpc.t_f == pytest.approx(float(law.t[-1]))
+        np.testing.assert_allclose(mpc.Q, law.Q)
+    assert solves >= 4
     goal = np.asarray(scenario.target.position)
     assert np.linalg.norm(result.x_final[1:4] - goal) < 4.0
 

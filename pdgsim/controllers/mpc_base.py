@@ -159,6 +159,17 @@ class MPCController:
         self._u_last: np.ndarray | None = None
         self.limiter.reset()
 
+    def continue_from(self, other: MPCController) -> None:
+        """Fly on from ``other``, the same vehicle on another reference (the ``recompute``
+        controller's MPC inner loop): its actuator state (one limiter), the control now applied
+        and its last solution (absolute states and controls: the linearisation point and the
+        ``"previous"`` fallback here too); the next update solves."""
+        self.limiter = other.limiter
+        self._t_prev, self._u_last = other._t_prev, other._u_last
+        self._sol_t, self._sol_u = other._sol_t, other._sol_u
+        self._sol_x, self._sol_h = other._sol_x, other._sol_h
+        self._next_solve = -math.inf
+
     def horizon(self, t: float, x: np.ndarray) -> Horizon:
         """The problem data at time ``t`` from the measured state ``x``."""
         h = self.step_at(t)

@@ -8,7 +8,10 @@ i = 0, N1 − 1, 2(N1 − 1), ... while at least ``last_margin`` node intervals 
    N1 nodes inside the funnel flown (:mod:`guidance.replan`: recursive feasibility, §3.7);
 2. Q_max, R_max (3.59)/(3.62), A_i, B_i and the short-horizon robust funnel (3.89)/(3.90) on
    its first N1 nodes (:mod:`guidance.funnel.short_horizon`);
-3. fly the funnel law u = ū + K_i (x − x̄), K_i = Y_i Q_i⁻¹, until the next recomputation.
+3. fly the reference and its funnel until the next recomputation: by funnel-MPC (3.87) on them
+   (``recompute.inner = "mpc"``, default: the (3.17) rate limits are its constraints; the MPC
+   continues across switches with one actuator state and its last solution), or by the funnel
+   law u = ū + K_i (x − x̄), K_i = Y_i Q_i⁻¹ (``"law"``, the thesis).
    Beyond the N1 nodes of its funnel (when a latency delays the next law, and after the last
    recomputation) the law uses, along the re-planned reference, the offline funnel's Q, Y at
    the same global nodes (``recompute.tail = "offline"``, default: the gains designed for the
@@ -27,7 +30,8 @@ recomputation node reached while the previous result is still pending is skipped
 Delay compensation (``recompute.predict``, default on): a result computed from the state
 measured at t but applied at t + L starts from a state the vehicle has left, and its first
 command is not what the (rate-limited) actuators hold then; the switch is a jump. So the
-re-plan starts from the state predicted at t + L̂ (the analytic model under the law flown and
+re-plan starts from the state predicted at t + L̂ (the analytic model under the funnel law of the
+reference flown, also with the MPC inner loop, and
 the command limiter, sample by sample) and the result applies at t + L̂, or when it is ready if
 later. L̂: 0 (``"zero"``), ``latency_s`` (``"fixed"``), 1.2 × the longest of the last three
 measured recomputations (``"measured"``; ``latency_guess_s`` before the first), at most the
@@ -71,6 +75,7 @@ from guidance.params import model_params
 from guidance.replan import funnel_cones, replan, resampled_guess
 from guidance.scvx import SCvxSettings
 from pdgsim.controllers.base import ControlUpdate
+from pdgsim.controllers.funnel_mpc import FunnelMPCController
 from pdgsim.controllers.limiter import CommandLimiter, coming_hold
 from pdgsim.controllers.open_loop import foh_hold_mean
 from pdgsim.controllers.recompute_settings import RecomputeSettings
@@ -169,6 +174,10 @@ class RecomputeController:
             w_q=self._cfg.w_q, lambda_w=self._cfg.lambda_w,
             gamma_samples=self._cfg.gamma_samples, multipliers=self._cfg.multipliers)
         self._limiter = CommandLimiter(scenario, rate_limits)
+        self._rate_limits = rate_limits
+        #: the funnel-MPC inner loop (``recompute.inner = "mpc"``) on the reference flown
+        self._mpc = (FunnelMPCController(plan, scenario, rate_limits)
+                     if self._cfg.inner == "mpc" else None)
         self._t_prev: float | None = None
         self._count = 0
         #: final time of the reference flown (the runner ends the flight there)
@@ -281,9 +290,7 @@ class RecomputeController:
         events: list = []
         cfg = self._cfg
         if self._pending is not None and t >= self._pending.apply_at - 1e-9:
-            self._law = self._pending.law
-            self._remember(t)
-            self.final_time = float(self._law.t[-1])
+            self._apply(self._pending.law, t)
             events.append(("recompute_applied", {
                 "recompute_index": self._pending.info["recompute_index"],
                 "latency_s": self._pending.info["latency_s"], "t_final": self.final_time}))
@@ -320,9 +327,7 @@ class RecomputeController:
                 continue
             self._pending = _Pending(apply_at=t + latency, law=new, info=rec)
             if latency <= 0.0:
-                self._law = new
-                self._remember(t)
-                self.final_time = float(new.t[-1])
+                self._apply(new, t)
                 events.append(("recompute_applied", {"recompute_index": rec["recompute_index"],
                                                      "latency_s": 0.0,
                                                      "t_final": self.final_time}))
@@ -330,9 +335,20 @@ class RecomputeController:
             break
         return info, events
 
-    def _remember(self, t: float) -> None:
-        law = self._law
+    def _apply(self, law: _Law, t: float) -> None:
+        """Fly ``law`` from ``t`` on (and, with the MPC inner loop, a funnel-MPC on it that
+        continues from the one flown)."""
+        self._law = law
         self.laws.append((float(t), law.t, law.x, law.Q[:law.solved]))
+        self.final_time = float(law.t[-1])
+        if self._mpc is not None:
+            Q, Y = law.Q, law.Y
+            K = np.swapaxes(np.linalg.solve(Q, np.swapaxes(Y, 1, 2)), 1, 2)  # K_i = Y_i Q_i⁻¹
+            plan = Plan(t=law.t, x=law.x, u=law.u, converged=True, iterations=0,
+                        solve_time_s=0.0, scenario="", Q=Q, Y=Y, K=K)
+            mpc = FunnelMPCController(plan, self._sc, self._rate_limits)
+            mpc.continue_from(self._mpc)
+            self._mpc = mpc
 
     def funnel_position_shape(self, t: float) -> np.ndarray:
         """Q_rr(t), the position block of the funnel flown now (the latest applied law's: the
@@ -342,12 +358,21 @@ class RecomputeController:
 
     # ------------------------------------------------------------------ control
     def update(self, t: float, x: np.ndarray) -> ControlUpdate:
-        """Recompute when due, then the funnel law of the reference flown, limited."""
+        """Recompute when due, then fly the reference flown: its funnel-MPC (inner loop) or its
+        funnel law, limited."""
         start = time.perf_counter()
         if self._t_prev is None or t <= self._t_prev:
             self._limiter.reset()
         x = np.asarray(x, float)
         info, events = self._schedule(float(t), x)
+        if self._mpc is not None:  # the funnel-MPC inner loop flies the reference and funnel
+            upd = self._mpc.update(t, x)
+            self._t_prev = float(t)
+            status = "recompute_failed" if info.get("reason") else upd.status
+            return ControlUpdate(u=upd.u, x_ref=upd.x_ref, u_ref=upd.u_ref, status=status,
+                                 solve_time_s=time.perf_counter() - start, V=upd.V,
+                                 info={**upd.info, **info, "law_first_node": self._law.first},
+                                 events=tuple(events) + tuple(upd.events))
         law = self._law
         b = min(t + self._period, float(law.t[-1]))
         u_ff = foh_hold_mean(law.t, law.u, t, b) if b > t else None

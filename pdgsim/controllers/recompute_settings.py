@@ -16,6 +16,8 @@ LATENCY_MODES = ("zero", "measured", "fixed")
 RECOMPUTE_MULTIPLIERS = ("channels", "single", "none")
 #: Accepted values of :attr:`RecomputeSettings.tail`.
 TAILS = ("offline", "hold")
+#: Accepted values of :attr:`RecomputeSettings.inner`.
+INNER_LOOPS = ("law", "mpc")
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,11 @@ class RecomputeSettings:
         flown) in the re-plan
     tail : funnel past the N1 solved nodes: ``"offline"`` (the plan's funnel at the same global
         nodes, along the new reference) or ``"hold"`` (the last solved node held)
+    inner : what flies the reference and funnel between recomputations: ``"mpc"`` (default:
+        funnel-MPC (3.87) with the ``[mpc]`` settings on the reference and funnel flown, the
+        rate limits (3.17) in its constraints: MuJoCo with rate limits lands 19/20 from the (4.4)
+        entry, docs/recompute) or ``"law"`` (the funnel law K_i = Y_i Q_i⁻¹ of thesis
+        Algorithm 2, which does not know the rate limits: 1/20 there)
     """
 
     n1: int = 4
@@ -65,6 +72,7 @@ class RecomputeSettings:
     relax: bool = False
     cones: bool = True
     tail: str = "offline"
+    inner: str = "mpc"
 
 
 #: Range checks of the ``[recompute]`` keys: key → (lower, upper, strict-lower).
@@ -84,4 +92,5 @@ RECOMPUTE_CHOICES: dict[str, tuple[str, ...]] = {
     "recompute.latency": LATENCY_MODES,
     "recompute.multipliers": RECOMPUTE_MULTIPLIERS,
     "recompute.tail": TAILS,
+    "recompute.inner": INNER_LOOPS,
 }
