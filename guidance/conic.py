@@ -30,6 +30,17 @@ class _Block:
     coef: np.ndarray  # (m, t)
     const: np.ndarray  # (m,)
     dim: int  # SOC dimension (rows per cone); m for zero/nonneg
+    _coo: tuple | None = field(default=None, repr=False, compare=False)
+
+    def coo(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(rows within the block, columns, values of A = -coef) of the used terms; computed
+        once (a block is not changed after :meth:`ConicProgram.add`, and may be re-used)."""
+        if self._coo is None:
+            m, t = self.idx.shape
+            keep = self.idx >= 0
+            rows = np.broadcast_to(np.arange(m)[:, None], (m, t))[keep]
+            self._coo = (rows, self.idx[keep], -self.coef[keep])
+        return self._coo
 
 
 @dataclass
@@ -108,11 +119,11 @@ class ConicProgram:
         rows, cols, vals, b, layout = [], [], [], [], []
         row0 = 0
         for blk in self.blocks:
-            m, t = blk.idx.shape
-            keep = blk.idx >= 0
-            rows.append(np.broadcast_to(np.arange(row0, row0 + m)[:, None], (m, t))[keep])
-            cols.append(blk.idx[keep])
-            vals.append(-blk.coef[keep])
+            m = blk.idx.shape[0]
+            r, c, v = blk.coo()
+            rows.append(r + row0)
+            cols.append(c)
+            vals.append(v)
             b.append(blk.const)
             layout.append((blk.cone, m, blk.dim))
             row0 += m
@@ -222,9 +233,10 @@ class ClarabelSession:
         reuse = (self._solver is not None and layout == self._layout and self._n == program.n
                  and self._pattern.same(rows, cols))
         if reuse:
-            data = self._pattern.data(vals)
+            # lists: the Python → Rust conversion of a list is about twice as fast as of an array
+            data = self._pattern.data(vals).tolist()
             t1 = time.perf_counter()
-            self._solver.update(P=pd, q=q, A=data, b=b)
+            self._solver.update(P=pd.tolist(), q=q.tolist(), A=data, b=b.tolist())
         else:
             self._pattern = _CscPattern(rows, cols, b.size, program.n)
             self._layout, self._n = layout, program.n

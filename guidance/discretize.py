@@ -137,26 +137,31 @@ def foh_discretize(
     #    RK4 with the same stages as the state
     lam_m = (1.0 - sig)[:, None, None, None]
     lam_p = sig[:, None, None, None]
-    forcing = np.concatenate(
-        [np.zeros((4 * substeps, K, nx, nx)), lam_m * b, lam_p * b, f_st[..., None]], axis=-1
-    )
+    # the forcing of the columns after φ (φ itself has none)
+    forcing = np.concatenate([lam_m * b, lam_p * b, f_st[..., None]], axis=-1)
+
+    def rate(j: int, zz: np.ndarray) -> np.ndarray:
+        d = a[j] @ zz
+        d[..., nx:] += forcing[j]
+        return d
+
     z = np.zeros((K, nx, nx + 2 * nu + 1))
     z[:, :, :nx] = np.eye(nx)
     for i in range(substeps):
         j = 4 * i
-        k1 = a[j] @ z + forcing[j]
-        k2 = a[j + 1] @ (z + 0.5 * h * k1) + forcing[j + 1]
-        k3 = a[j + 2] @ (z + 0.5 * h * k2) + forcing[j + 2]
-        k4 = a[j + 3] @ (z + h * k3) + forcing[j + 3]
-        z = z + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        k1 = rate(j, z)
+        k2 = rate(j + 1, z + 0.5 * h * k1)
+        k3 = rate(j + 2, z + 0.5 * h * k2)
+        k4 = rate(j + 3, z + h * k3)
+        z = z + h / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)
     phi = z[..., :nx]
     bm, bp, s_k = z[..., nx : nx + nu], z[..., nx + nu : nx + 2 * nu], z[..., nx + 2 * nu]
 
     # 3) R_k from the affine model evaluated at the reference: R = -A x̄ - B ū + ... integrates
     #    to x(τ_{k+1}) - A_k x̄_k - B⁻_k ū_k - B⁺_k ū_{k+1} - S_k s̄ (eqs. 3.23, 3.28), so the
     #    model reproduces the nonlinear propagation at the reference exactly
-    r_k = (x - np.einsum("kij,kj->ki", phi, x_ref[:-1]) - np.einsum("kij,kj->ki", bm, u0)
-           - np.einsum("kij,kj->ki", bp, u1) - s_k * s)
+    r_k = (x - (phi @ x_ref[:-1, :, None])[..., 0] - (bm @ u0[..., None])[..., 0]
+           - (bp @ u1[..., None])[..., 0] - s_k * s)
     return Discretization(
         A=phi,
         Bm=bm,

@@ -39,15 +39,11 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _skew(a: np.ndarray) -> np.ndarray:
     """[a]_x such that [a]_x b = a × b, shape (..., 3, 3)."""
     a = np.asarray(a, dtype=float)
-    z = np.zeros_like(a[..., 0])
-    return np.stack(
-        [
-            np.stack([z, -a[..., 2], a[..., 1]], -1),
-            np.stack([a[..., 2], z, -a[..., 0]], -1),
-            np.stack([-a[..., 1], a[..., 0], z], -1),
-        ],
-        -2,
-    )
+    out = np.zeros(a.shape + (3,))
+    out[..., 0, 1], out[..., 0, 2] = -a[..., 2], a[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = a[..., 2], -a[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -a[..., 1], a[..., 0]
+    return out
 
 
 def _matvec(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -56,6 +52,12 @@ def _matvec(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _norm(a: np.ndarray) -> np.ndarray:
     return np.sqrt(np.sum(a * a, axis=-1))
+
+
+def _dmatvec(d: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Σ_k d[..., i, k, j] v[..., k] -> (..., i, j): a derivative stack (..., 3, 3, 3), its
+    last axis the variable, applied to v (einsum "...ikj,...k->...ij", as a matmul)."""
+    return (np.swapaxes(d, -1, -2) @ v[..., None, :, None])[..., 0]
 
 
 def _drag(v_air: np.ndarray, c_bi: np.ndarray, p: ModelParams) -> np.ndarray:
@@ -147,8 +149,8 @@ def jacobians(x: np.ndarray, u: np.ndarray, p: ModelParams) -> tuple[np.ndarray,
     c_bi = dcm_body_from_inertial(th)
     c_ib = np.swapaxes(c_bi, -1, -2)
     dc_bi = dcm_body_from_inertial_jac(th)  # (...,3,3,3), last axis = Θ_j
-    speed = np.linalg.norm(v, axis=-1)[..., None]
-    c_v = np.einsum("...ij,...j->...i", c_bi, v)  # C_BI v
+    speed = _norm(v)[..., None]
+    c_v = _matvec(c_bi, v)  # C_BI v
     a_b = -p.k_drag * speed * p.C_A * c_v
 
     # ∂A_B/∂v = -k C_A (C_BI v v^T/||v|| + ||v|| C_BI), eq. (3.7)
@@ -157,13 +159,13 @@ def jacobians(x: np.ndarray, u: np.ndarray, p: ModelParams) -> tuple[np.ndarray,
         c_v[..., :, None] * v_hat[..., None, :] + speed[..., None] * c_bi
     )
     # ∂A_B/∂Θ_j = -k ||v|| C_A (∂C_BI/∂Θ_j) v
-    da_dth = -p.k_drag * speed[..., None] * p.C_A[:, None] * np.einsum("...ikj,...k->...ij", dc_bi, v)
+    da_dth = -p.k_drag * speed[..., None] * p.C_A[:, None] * _dmatvec(dc_bi, v)
 
     A = np.zeros(shape + (NX, NX))
     B = np.zeros(shape + (NX, NU))
 
     # mass, eq. (3.4)
-    fn = np.linalg.norm(f_b, axis=-1)[..., None]
+    fn = _norm(f_b)[..., None]
     B[..., M, F] = -p.alpha * f_b / np.maximum(fn, _EPS)
 
     # position
@@ -171,14 +173,15 @@ def jacobians(x: np.ndarray, u: np.ndarray, p: ModelParams) -> tuple[np.ndarray,
 
     # velocity, eq. (3.6)
     total = f_b + a_b
-    A[..., V, M] = -np.einsum("...ji,...j->...i", c_bi, total) / m[..., 0] ** 2
+    A[..., V, M] = -_matvec(c_ib, total) / m[..., 0] ** 2
     A[..., V, V] = c_ib @ da_dv / m
-    dcib_total = np.einsum("...kij,...k->...ij", dc_bi, total)  # (∂C_BI/∂Θ_j)^T (F + A)
+    # (∂C_BI/∂Θ_j)^T (F + A): Σ_k dc_bi[k, i, j] total_k
+    dcib_total = (np.moveaxis(dc_bi, -3, -1) @ total[..., None, :, None])[..., 0]
     A[..., V, TH] = (dcib_total + c_ib @ da_dth) / m
     B[..., V, F] = c_ib / m
 
     # attitude kinematics, eq. (3.8)
-    A[..., TH, TH] = np.einsum("...ikj,...k->...ij", euler_rates_matrix_jac(th), om)
+    A[..., TH, TH] = _dmatvec(euler_rates_matrix_jac(th), om)
     A[..., TH, W] = euler_rates_matrix(th)
 
     # rotational dynamics, eq. (3.8)

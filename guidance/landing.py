@@ -126,6 +126,9 @@ class LandingProblem:
     cost_weight: float = 1.0
     planned: Constraints | None = None
     guess: Trajectory | None = None
+    #: rows of :meth:`convexify` that do not depend on the reference, per variable layout
+    _static_blocks: dict = dataclasses.field(default_factory=dict, init=False, repr=False,
+                                             compare=False)
 
     @property
     def planned_constraints(self) -> Constraints:
@@ -223,23 +226,38 @@ class LandingProblem:
             const = np.stack([p[2] for p in parts], 1).reshape(-1)
             program.add(SOC, idx, coef, const, dim=len(parts))
 
-        # boundary conditions (4.1): x(0) = x0; x(1) = xf except the (free) mass
-        x0h, xfh = sc.x_hat(self.x0), sc.x_hat(np.nan_to_num(self.xf))
-        program.add(ZERO, var.x[0][:, None], 1.0, -x0h)
-        program.add(ZERO, var.x[-1, 1:][:, None], 1.0, -xfh[1:])
+        cache = self._static_blocks
+        key = (var.x.tobytes(), var.u.tobytes(), int(var.s))
 
-        # (3.10) m >= m_dry
-        i, a, b = x_rows(every[1:], _M)
-        program.add(NONNEG, i[:, None], a[:, None], b - self.vehicle.dry_mass)
-
-        # (3.11) approach cone, as ||r_xy|| <= tan(gamma_max) r_z
-        if c.approach_angle_max_deg is not None:
-            if c.approach_angle_max_deg >= 90.0 - 1e-9:
-                i, a, b = x_rows(inner, _RZ)
-                program.add(NONNEG, i[:, None], a[:, None], b)
+        def static(name, build) -> None:
+            """Blocks that do not depend on the reference: built once per variable layout, then
+            re-used (the same rows in the same order, so the solver structure is unchanged)."""
+            blocks = cache.get((key, name))
+            if blocks is None:
+                start = len(program.blocks)
+                build()
+                cache[(key, name)] = program.blocks[start:]
             else:
-                tg = math.tan(math.radians(c.approach_angle_max_deg))
-                soc([x_rows(inner, _RZ, tg), x_rows(inner, _RX), x_rows(inner, _RY)])
+                program.blocks.extend(blocks)
+
+        def boundary_mass_approach() -> None:
+            # boundary conditions (4.1): x(0) = x0; x(1) = xf except the (free) mass
+            x0h, xfh = sc.x_hat(self.x0), sc.x_hat(np.nan_to_num(self.xf))
+            program.add(ZERO, var.x[0][:, None], 1.0, -x0h)
+            program.add(ZERO, var.x[-1, 1:][:, None], 1.0, -xfh[1:])
+            # (3.10) m >= m_dry
+            i, a, b = x_rows(every[1:], _M)
+            program.add(NONNEG, i[:, None], a[:, None], b - self.vehicle.dry_mass)
+            # (3.11) approach cone, as ||r_xy|| <= tan(gamma_max) r_z
+            if c.approach_angle_max_deg is not None:
+                if c.approach_angle_max_deg >= 90.0 - 1e-9:
+                    i, a, b = x_rows(inner, _RZ)
+                    program.add(NONNEG, i[:, None], a[:, None], b)
+                else:
+                    tg = math.tan(math.radians(c.approach_angle_max_deg))
+                    soc([x_rows(inner, _RZ, tg), x_rows(inner, _RX), x_rows(inner, _RY)])
+
+        static("boundary, mass, approach", boundary_mass_approach)
 
         # (3.12) tilt, linearised (3.35): cos φ cos θ >= cos θ_max
         if c.tilt_max_deg is not None:
@@ -251,22 +269,26 @@ class LandingProblem:
             const = val - gphi * phi - gth * th - math.cos(math.radians(c.tilt_max_deg)) + b1 + b2
             program.add(NONNEG, np.stack([i1, i2], 1), np.stack([a1, a2], 1), const)
 
-        # (3.13) speed and angular rate
-        if c.speed_max is not None:
-            vmax = np.full(inner.size, c.speed_max)
-            soc([(np.full(inner.size, -1), np.zeros(inner.size), vmax)]
-                + [x_rows(inner, _VX + j) for j in range(3)])
-        if c.omega_max_deg is not None:
-            wmax = math.radians(c.omega_max_deg)
-            for j in range(3):
-                for sign in (1.0, -1.0):
-                    i, a, b = x_rows(inner, _W0 + j, -sign)
-                    program.add(NONNEG, i[:, None], a[:, None], b + wmax)
+        def speed_rate_thrust() -> None:
+            # (3.13) speed and angular rate
+            if c.speed_max is not None:
+                vmax = np.full(inner.size, c.speed_max)
+                soc([(np.full(inner.size, -1), np.zeros(inner.size), vmax)]
+                    + [x_rows(inner, _VX + j) for j in range(3)])
+            if c.omega_max_deg is not None:
+                wmax = math.radians(c.omega_max_deg)
+                for j in range(3):
+                    for sign in (1.0, -1.0):
+                        i, a, b = x_rows(inner, _W0 + j, -sign)
+                        program.add(NONNEG, i[:, None], a[:, None], b + wmax)
+            # (3.14) upper thrust bound
+            fmax = np.full(n, c.thrust_max)
+            soc([(np.full(n, -1), np.zeros(n), fmax)] + [u_rows(every, j) for j in range(3)])
 
-        # (3.14) upper thrust bound and (3.15) linearised lower bound
+        static("speed, rate, thrust", speed_rate_thrust)
+
+        # (3.15) linearised lower thrust bound
         f_ref = ref.u[:, :3]
-        fmax = np.full(n, c.thrust_max)
-        soc([(np.full(n, -1), np.zeros(n), fmax)] + [u_rows(every, j) for j in range(3)])
         fn = np.linalg.norm(f_ref, axis=1)
         dirs = np.where(fn[:, None] > 1e-9, f_ref / np.maximum(fn, 1e-9)[:, None], [0.0, 0.0, 1.0])
         parts = [u_rows(every, j, dirs[:, j]) for j in range(3)]
@@ -277,25 +299,30 @@ class LandingProblem:
             sum(p[2] for p in parts) - c.thrust_min,
         )
 
-        # (3.16) gimbal cone, as ||F_xy|| <= tan(delta_max) F_z
-        if c.gimbal_max_deg is not None:
-            td = math.tan(math.radians(c.gimbal_max_deg))
-            soc([u_rows(every, _FZ, td), u_rows(every, _FX), u_rows(every, _FY)])
-
-        # (3.17) throttle and gimbal rates over each interval, Δt_k = s Δτ
         k0, k1 = every[:-1], every[1:]
         s_col = np.full(n - 1, var.s)
-        if c.throttle_rate_max is not None:
-            rate = c.throttle_rate_max * dtau * sc.ps
-            for sign in (1.0, -1.0):
-                ia, aa, ba = u_rows(k1, _FZ, -sign)
-                ib, ab, bb = u_rows(k0, _FZ, sign)
-                program.add(
-                    NONNEG,
-                    np.stack([s_col, ia, ib], 1),
-                    np.stack([np.full(n - 1, rate), aa, ab], 1),
-                    ba + bb,
-                )
+
+        def gimbal_throttle() -> None:
+            # (3.16) gimbal cone, as ||F_xy|| <= tan(delta_max) F_z
+            if c.gimbal_max_deg is not None:
+                td = math.tan(math.radians(c.gimbal_max_deg))
+                soc([u_rows(every, _FZ, td), u_rows(every, _FX), u_rows(every, _FY)])
+            # (3.17) throttle rate over each interval, Δt_k = s Δτ
+            if c.throttle_rate_max is not None:
+                rate = c.throttle_rate_max * dtau * sc.ps
+                for sign in (1.0, -1.0):
+                    ia, aa, ba = u_rows(k1, _FZ, -sign)
+                    ib, ab, bb = u_rows(k0, _FZ, sign)
+                    program.add(
+                        NONNEG,
+                        np.stack([s_col, ia, ib], 1),
+                        np.stack([np.full(n - 1, rate), aa, ab], 1),
+                        ba + bb,
+                    )
+
+        static("gimbal, throttle rate", gimbal_throttle)
+
+        # (3.17) gimbal rate, with the bilinear s F_z linearised about the reference
         if c.gimbal_rate_max_deg is not None:
             gr = math.radians(c.gimbal_rate_max_deg) * dtau
             for kk in (k0, k1):
@@ -320,17 +347,19 @@ class LandingProblem:
                     dim=3,
                 )
 
-        # (3.18) RCS torque box (τ = 0 without RCS)
-        for j in range(3):
-            i, a, b = u_rows(every, _TAU0 + j)
-            if c.torque_max <= 0.0:
-                program.add(ZERO, i[:, None], a[:, None], b)
-            else:
-                for sign in (1.0, -1.0):
-                    program.add(NONNEG, i[:, None], -sign * a[:, None], c.torque_max - sign * b)
+        def torque_dilation() -> None:
+            # (3.18) RCS torque box (τ = 0 without RCS)
+            for j in range(3):
+                i, a, b = u_rows(every, _TAU0 + j)
+                if c.torque_max <= 0.0:
+                    program.add(ZERO, i[:, None], a[:, None], b)
+                else:
+                    for sign in (1.0, -1.0):
+                        program.add(NONNEG, i[:, None], -sign * a[:, None], c.torque_max - sign * b)
+            # dilation factor stays positive
+            program.add(NONNEG, [[var.s]], 1.0, -0.05)
 
-        # dilation factor stays positive
-        program.add(NONNEG, [[var.s]], 1.0, -0.05)
+        static("torque, dilation", torque_dilation)
 
         # cost: maximise the final mass (scaled)
         program.add_linear([var.x[-1, _M]], -self.cost_weight)

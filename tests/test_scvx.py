@@ -271,3 +271,38 @@ def test_landing_constraint_violations_by_hand():
     v = constraint_violations(free, Trajectory(x=x, u=u, s=2.0))
     assert v["approach (3.11)"] == -np.inf and v["gimbal (3.16)"] == -np.inf
     assert v["speed (3.13)"] == pytest.approx(20.0)
+
+
+def test_cached_reference_free_rows_give_the_program_of_a_fresh_build():
+    """convexify re-uses the rows that do not depend on the reference (built once per variable
+    layout): about a second reference, the program equals the one a fresh problem (empty cache)
+    builds about that reference alone, and a tail problem (other x0) gets its own rows."""
+    import dataclasses
+
+    from guidance.landing import tail_problem
+    from guidance.scvx import _subproblem
+    from guidance.discretize import foh_discretize
+
+    problem = scenario_problem(load_scenario(SCEN.format("thesis")))
+    ref1 = problem.initial_guess()
+    rng = np.random.default_rng(3)
+    ref2 = Trajectory(x=ref1.x * (1.0 + 0.05 * rng.standard_normal(ref1.x.shape)),
+                      u=ref1.u + 1e4 * rng.standard_normal(ref1.u.shape), s=1.1 * ref1.s)
+
+    def data(pb, ref):
+        disc = foh_discretize(ref.x, ref.u, ref.s, pb.dynamics, pb.jacobians, 2)
+        program, _ = _subproblem(pb, ref, disc, 1e3, 1.0, False)
+        return program.triplets()
+
+    data(problem, ref1)  # fills the cache
+    cached = data(problem, ref2)
+    fresh = data(dataclasses.replace(problem), ref2)
+    assert cached[-1] == fresh[-1]
+    for a, b in zip(cached[:-1], fresh[:-1]):
+        np.testing.assert_array_equal(a, b)
+    # a tail problem is another instance: its boundary rows hold its own x0
+    tail = tail_problem(problem, ref1, 5, x0=ref1.x[5] + 1.0)
+    t_ref = tail.initial_guess()
+    tail_cached = data(tail, t_ref)
+    tail_fresh = data(dataclasses.replace(tail), t_ref)
+    np.testing.assert_array_equal(tail_cached[5], tail_fresh[5])
