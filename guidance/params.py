@@ -154,6 +154,13 @@ class PlannerSettings:
         RK4 steps per interval of the FOH discretisation (3.27)-(3.29). The default 2 keeps the
         defect between an interval integrated from its node and the next node at 4e-5 m on the
         thesis case (N = 30); at N = 5 it is 0.33 m, and 16 steps bring it to the N = 30 level.
+        The least number of steps: see ``substep_max_s``.
+    substep_max_s : float
+        Longest RK4 step of the discretisation, s: an interval of length Δt = t_f / (N - 1) is
+        integrated with max(``substeps``, ⌈Δt / substep_max_s⌉) steps (the number follows the
+        trajectory's t_f from iteration to iteration). The default 0.35 s keeps the thesis case
+        (Δt = 0.52 s) at 2 and gives a 31 s flight at N = 30 four steps; 0 disables it (always
+        ``substeps``).
     speed_margin, throttle_rate_margin, gimbal_rate_margin : float
         Room reserved for feedback (funnel, MPC), as fractions in [0, 0.9] of the Table 4.2
         limits: the SCvx subproblem imposes (1 − margin) × ``speed_max`` (3.13),
@@ -170,6 +177,7 @@ class PlannerSettings:
     virtual_control_weight: float = 1.0e3
     trust_region_weight: float = 10.0
     substeps: int = 2
+    substep_max_s: float = 0.35
     speed_margin: float = 0.0
     throttle_rate_margin: float = 0.0
     gimbal_rate_margin: float = 0.0

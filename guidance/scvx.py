@@ -85,7 +85,18 @@ Speed (``tools/bench_planner.py``):
   the linearised dynamics force), and dropped again once an iteration no longer uses them;
 * intermediate subproblems are solved to Clarabel gap 1e-5 / feasibility 1e-6 without
   iterative refinement; the closing iterations, any retry and the final solution at the full
-  default accuracy.
+  default accuracy;
+* one Clarabel solver per structure (with / without ν), updated in place
+  (``DefaultSolver.update``, data passed as lists) from the second iteration on; the problem may
+  build the rows that do not depend on the reference once (the landing problem does);
+* the structurally zero terms of [A_k, B⁻_k, B⁺_k] are left out of the dynamics rows
+  (:func:`dynamics_pattern`, ``sparse_dynamics``): 20 % fewer dynamics terms, ~10 % less
+  interior-point time, the same constraints.
+
+Where the time goes (thesis case, N = 30, 10 iterations, ``tools/bench_planner.py``): Clarabel's
+interior-point iterations about two thirds (~120 of them, ~0.5 ms each for the 2050-row KKT
+system), the FOH discretisation (11 calls, RK4 of the state, φ and the integrals of (3.29))
+about a sixth, the subproblem data a few per cent.
 """
 
 from __future__ import annotations
@@ -231,7 +242,12 @@ class SCvxSettings:
         Closing rule: a cost gain below ``cost_stall`` (problem cost units) with
         w_tr ≤ ``tr_weight_free`` starts multiplying w_tr by ``tr_weight_stall`` per iteration.
     substeps : int
-        RK4 steps per interval in the discretisation.
+        RK4 steps per interval in the discretisation (the least number with ``substep_max``).
+    substep_max : float
+        Longest RK4 step in the problem's time unit (s for the landing problem): every
+        discretisation uses max(``substeps``, ⌈Δt / substep_max⌉) steps per interval of length
+        Δt = s / (N - 1) of the trajectory it propagates, so a long flight (long intervals) is
+        integrated as finely as a short one; 0 keeps ``substeps`` fixed.
     virtual_control : {"on demand", "always"}
         "always": every subproblem carries ν and its penalty (3.30)-(3.31). "on demand": a
         subproblem is first solved without ν (a smaller KKT system, ~40 % cheaper); only when it
@@ -244,6 +260,11 @@ class SCvxSettings:
         the closing phase, retries of numerical failures, and any subproblem whose loose
         solution meets the stopping rule are solved with the tight defaults, so the returned
         trajectory has full solver accuracy.
+    sparse_dynamics : bool
+        Leave the structurally zero terms of [A_k, B⁻_k, B⁺_k] out of the subproblem
+        (:func:`dynamics_pattern`; for the landing model 20 % of the dynamics terms, ~10 % of
+        the interior-point time). The constraints are the same: an entry found non-zero is
+        added back.
     """
 
     max_iterations: int = 60
@@ -278,9 +299,11 @@ class SCvxSettings:
     tr_weight_free: float = 1e-2
     tr_weight_stall: float = 1000.0
     substeps: int = 2
+    substep_max: float = 0.0
     virtual_control: str = "on demand"
     loose_gap: float = 1e-5
     loose_feas: float = 1e-6
+    sparse_dynamics: bool = True
 
 
 @dataclass(frozen=True)
@@ -319,13 +342,46 @@ class SCvxResult:
     timing: dict[str, float] = field(default_factory=dict)  # wall time per part, s
 
 
-def add_dynamics(program: ConicProgram, var: Variables, disc: Discretization, sc: Scaling) -> None:
+def dynamics_pattern(problem: SCvxProblem, probes: int = 3, seed: int = 0) -> np.ndarray:
+    """Entries of [A_k, B⁻_k, B⁺_k] of (3.28) that the model lets be non-zero, (nx, nx + 2 nu).
+
+    The Jacobians ∂f/∂x, ∂f/∂u are evaluated at ``probes`` random points of the scaled box
+    (x = p_x + P_x N(0, 0.3²), likewise u): an entry zero at all of them is structurally zero (an
+    analytic function vanishing at random points vanishes identically, with probability 1). The
+    discretisation only multiplies and adds these matrices, so an entry of φ = A_k can be
+    non-zero only where state j reaches state i through the pattern of ∂f/∂x (the transitive
+    closure, with the diagonal), and an entry of B± where the closure meets the pattern of
+    ∂f/∂u; anywhere else the discretised value is exactly 0.0 in floating point. For the landing
+    model, e.g., no state depends on the position, and the mass on nothing but the thrust.
+    """
+    sc = problem.scaling
+    rng = np.random.default_rng(seed)
+    nx, nu = sc.Px.size, sc.Pu.size
+    x = sc.px + sc.Px * 0.3 * rng.standard_normal((probes, nx))
+    u = sc.pu + sc.Pu * 0.3 * rng.standard_normal((probes, nu))
+    a, b = problem.jacobians(x, u)
+    pa = np.any(np.asarray(a) != 0.0, axis=0)
+    pb = np.any(np.asarray(b) != 0.0, axis=0)
+    reach = np.eye(nx, dtype=bool) | pa
+    while True:
+        wider = reach | ((reach.astype(np.int64) @ pa.astype(np.int64)) > 0)
+        if np.array_equal(wider, reach):
+            break
+        reach = wider
+    pbu = (reach.astype(np.int64) @ pb.astype(np.int64)) > 0
+    return np.concatenate([reach, pbu, pbu], axis=1)
+
+
+def add_dynamics(program: ConicProgram, var: Variables, disc: Discretization, sc: Scaling,
+                 pattern: np.ndarray | None = None) -> None:
     """Scaled discrete dynamics with virtual control, eqs. (3.30) and (3.33).
 
     x̂_{k+1} = Â_k x̂_k + B̂⁻_k û_k + B̂⁺_k û_{k+1} + Ŝ_k ŝ + R̂_k + ν̂_k with
     Â = P_x⁻¹ A P_x, B̂± = P_x⁻¹ B± P_u, Ŝ = P_x⁻¹ S p_s and
     R̂ = P_x⁻¹ (A p_x + B⁻ p_u + B⁺ p_u + R - p_x). Without ν (``var.nu is None``) the
-    scaled dynamics are imposed exactly.
+    scaled dynamics are imposed exactly. ``pattern`` (:func:`dynamics_pattern`) leaves out the
+    terms of [A_k, B⁻_k, B⁺_k] that are structurally zero: a sparser KKT system, the same
+    constraints (the caller makes sure the left-out entries are zero).
     """
     K, nx, nu = disc.Bm.shape
     inv = (1.0 / sc.Px)[None, :, None]
@@ -362,6 +418,10 @@ def add_dynamics(program: ConicProgram, var: Variables, disc: Discretization, sc
         + ([] if var.nu is None else [np.ones((rows, 1))]),
         axis=1,
     )
+    if pattern is not None:
+        keep = np.ones((nx, idx.shape[1]), dtype=bool)
+        keep[:, 1 : 1 + nx + 2 * nu] = pattern
+        idx = np.where(np.tile(keep, (K, 1)), idx, -1)
     program.add(ZERO, idx, coef, r_hat.reshape(rows))
 
 
@@ -392,10 +452,10 @@ def _add_trust_region(program: ConicProgram, var: Variables, ref_hat: tuple, wei
 
 
 def _subproblem(problem: SCvxProblem, ref: Trajectory, disc: Discretization, w_vc: float, w_tr: float,
-                virtual_control: bool = True):
+                virtual_control: bool = True, pattern: np.ndarray | None = None):
     """The convex subproblem about ``ref``: scaled variables, dynamics (3.30), penalties (3.31)
     and (3.32), and the problem's own constraints and cost; without ν and (3.31) if
-    ``virtual_control`` is False."""
+    ``virtual_control`` is False; the dynamics terms restricted to ``pattern``."""
     sc = problem.scaling
     n, nx = ref.x.shape
     nu = ref.u.shape[1]
@@ -404,7 +464,7 @@ def _subproblem(problem: SCvxProblem, ref: Trajectory, disc: Discretization, w_v
         x=program.variable(n, nx), u=program.variable(n, nu), s=int(program.variable()),
         nu=program.variable(n - 1, nx) if virtual_control else None,
     )
-    add_dynamics(program, var, disc, sc)
+    add_dynamics(program, var, disc, sc, pattern)
     if virtual_control:
         _add_virtual_control_penalty(program, var, w_vc)
     _add_trust_region(program, var, (sc.x_hat(ref.x), sc.u_hat(ref.u), ref.s / sc.ps), w_tr)
@@ -451,20 +511,40 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
         nonlocal use_vc
         if not use_vc:
             sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, sessions[False], False,
-                                        not tight)
+                                        not tight, pattern)
             if sol.ok:
                 return sol, var
             use_vc = True
         sol, var = _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, sessions[True], True,
-                                    not tight)
+                                    not tight, pattern)
         if (sol.ok and cfg.virtual_control == "on demand"
                 and float(np.sum(np.abs(sol.z[var.nu]))) < cfg.vc_tolerance):
             use_vc = False  # ν no longer needed: try without it next time
         return sol, var
 
+    def substeps_for(traj: Trajectory) -> int:
+        """RK4 steps per interval: ``substeps``, more where the intervals are longer than
+        ``substeps × substep_max``."""
+        if cfg.substep_max <= 0.0:
+            return cfg.substeps
+        dt = traj.s / (traj.x.shape[0] - 1)
+        return max(cfg.substeps, math.ceil(dt / cfg.substep_max - 1e-9))
+
+    # the structurally non-zero terms of the discretised dynamics (a sparser KKT system)
+    pattern = dynamics_pattern(problem) if cfg.sparse_dynamics else None
+
     def propagate(traj: Trajectory) -> tuple[Discretization, np.ndarray]:
+        nonlocal pattern
         t0 = time.perf_counter()
-        disc = foh_discretize(traj.x, traj.u, traj.s, problem.dynamics, problem.jacobians, cfg.substeps)
+        disc = foh_discretize(traj.x, traj.u, traj.s, problem.dynamics, problem.jacobians,
+                              substeps_for(traj))
+        if pattern is not None:
+            # never drop a non-zero: should the probe have missed an entry, widen the pattern
+            # (the solver structure is rebuilt once)
+            used = np.concatenate([np.any(disc.A != 0.0, axis=0), np.any(disc.Bm != 0.0, axis=0),
+                                   np.any(disc.Bp != 0.0, axis=0)], axis=1)
+            if np.any(used & ~pattern):
+                pattern = pattern | used
         timing["discretize"] += time.perf_counter() - t0
         return disc, disc.defect(traj.x) / sc.Px
 
@@ -619,9 +699,10 @@ def _meets_stopping_rule(sol: ConicSolution, var: Variables, ref: Trajectory, sc
 
 
 def _solve_iteration(problem, ref, disc, w_vc, w_tr, timing, session,
-                     virtual_control: bool = True, loose: bool = False) -> tuple[ConicSolution, Variables]:
+                     virtual_control: bool = True, loose: bool = False,
+                     pattern: np.ndarray | None = None) -> tuple[ConicSolution, Variables]:
     t0 = time.perf_counter()
-    program, var = _subproblem(problem, ref, disc, w_vc, w_tr, virtual_control)
+    program, var = _subproblem(problem, ref, disc, w_vc, w_tr, virtual_control, pattern)
     timing["assembly"] += time.perf_counter() - t0
     sol = session.solve(program, loose)
     timing["assembly"] += sol.assembly_time_s

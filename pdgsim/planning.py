@@ -39,6 +39,7 @@ def scvx_settings(scenario: Scenario) -> SCvxSettings:
         vc_weight=p.virtual_control_weight,
         tr_weight=p.trust_region_weight,
         substeps=p.substeps,
+        substep_max=p.substep_max_s,
     )
 
 

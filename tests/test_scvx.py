@@ -20,7 +20,12 @@ from guidance.dynamics import dynamics
 from guidance.landing import constraint_tolerances, constraint_violations
 from guidance.scvx import Scaling, SCvxSettings, Trajectory, Variables, scvx
 from pdgsim.files.scenario import load_scenario
-from pdgsim.planning import random_initial_condition, scenario_problem, solve_scenario
+from pdgsim.planning import (
+    random_initial_condition,
+    scenario_problem,
+    scvx_settings,
+    solve_scenario,
+)
 
 SCEN = "scenarios/{}.toml"
 
@@ -201,22 +206,25 @@ def test_scvx_is_generic_minimum_time_cart():
 
 
 def test_more_discretisation_substeps_shrink_the_node_defects():
-    """``planner.substeps``: RK4 steps of the FOH discretisation (3.27)-(3.29). At N = 5 the
-    default 2 leaves a defect of decimetres between an interval integrated finely from its node
-    and the next node; 16 steps bring it below a centimetre."""
+    """``planner.substeps``: RK4 steps of the FOH discretisation (3.27)-(3.29). At N = 5 a fixed
+    2 (``substep_max_s = 0``) leaves a defect of decimetres between an interval integrated
+    finely from its node and the next node; 16 steps bring it below a centimetre, and so does
+    the default rule (no RK4 step longer than ``substep_max_s`` = 0.35 s: 11 steps for the
+    3.8 s intervals)."""
     from guidance.params import model_params
 
     defects = {}
-    for k in (2, 16):
-        sc = load_scenario("scenarios/thesis_funnel.toml", ["planner.nodes=5",
-                                                            f"planner.substeps={k}"])
+    for k, extra in ((2, ["planner.substep_max_s=0"]), (16, ["planner.substep_max_s=0"]),
+                     ("default", [])):
+        steps = [] if k == "default" else [f"planner.substeps={k}"]
+        sc = load_scenario("scenarios/thesis_funnel.toml", ["planner.nodes=5"] + steps + extra)
         plan, result = solve_scenario(sc)
         assert result.converged
         p = model_params(sc.vehicle, sc.environment)
         ends = [fly(plan.x[i], plan.t[i:i + 2], plan.u[i:i + 2], p, substeps=400)[-1]
                 for i in range(len(plan.t) - 1)]
         defects[k] = float(np.abs(np.array(ends)[:, 1:4] - plan.x[1:, 1:4]).max())
-    assert defects[2] > 0.1 and defects[16] < 0.01
+    assert defects[2] > 0.1 and defects[16] < 0.01 and defects["default"] < 0.01
 
 
 # --------------------------------------------------------------- constraint_violations by hand
@@ -279,9 +287,9 @@ def test_cached_reference_free_rows_give_the_program_of_a_fresh_build():
     builds about that reference alone, and a tail problem (other x0) gets its own rows."""
     import dataclasses
 
+    from guidance.discretize import foh_discretize
     from guidance.landing import tail_problem
     from guidance.scvx import _subproblem
-    from guidance.discretize import foh_discretize
 
     problem = scenario_problem(load_scenario(SCEN.format("thesis")))
     ref1 = problem.initial_guess()
@@ -306,3 +314,37 @@ def test_cached_reference_free_rows_give_the_program_of_a_fresh_build():
     tail_cached = data(tail, t_ref)
     tail_fresh = data(dataclasses.replace(tail), t_ref)
     np.testing.assert_array_equal(tail_cached[5], tail_fresh[5])
+
+
+def test_dynamics_pattern_covers_every_nonzero_and_leaves_out_what_the_model_cannot_reach():
+    """The structural pattern of [A_k, B⁻_k, B⁺_k]: every entry non-zero in a discretisation
+    about random references is in it; by the model (3.9), no state depends on the position and
+    the mass on the thrust alone, so those entries are out; and leaving them out of the
+    subproblem does not change the plan."""
+    import dataclasses
+
+    from guidance.discretize import foh_discretize
+    from guidance.scvx import dynamics_pattern
+
+    scenario = load_scenario(SCEN.format("thesis"))
+    problem = scenario_problem(scenario)
+    pattern = dynamics_pattern(problem)
+    nx, nu = 13, 6
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        x = problem.scaling.x(rng.uniform(-1.0, 1.0, (30, nx)))
+        u = problem.scaling.u(rng.uniform(-1.0, 1.0, (30, nu)))
+        d = foh_discretize(x, u, 15.0, problem.dynamics, problem.jacobians, 2)
+        used = np.concatenate([np.any(d.A != 0, 0), np.any(d.Bm != 0, 0), np.any(d.Bp != 0, 0)],
+                              axis=1)
+        assert not np.any(used & ~pattern)
+    phi = pattern[:, :nx]
+    np.testing.assert_array_equal(phi[0], np.eye(nx)[0])  # mass: only itself
+    np.testing.assert_array_equal(phi[:, 1:4], np.eye(nx)[:, 1:4])  # position: only itself
+    assert pattern[0, nx:nx + 3].all() and not pattern[0, nx + 3:nx + nu].any()  # ṁ(F) only
+
+    cfg = scvx_settings(scenario)
+    dense = scvx(problem, dataclasses.replace(cfg, sparse_dynamics=False))
+    sparse = scvx(problem, dataclasses.replace(cfg, sparse_dynamics=True))
+    assert dense.converged and sparse.converged and dense.iterations == sparse.iterations
+    assert abs(dense.trajectory.x[-1, 0] - sparse.trajectory.x[-1, 0]) < 1e-3  # kg

@@ -150,3 +150,32 @@ def test_watchdog_lets_a_productive_fast_path_finish():
     assert fast_only.converged
     m, m_fast = result.trajectory.x[-1, 0], fast_only.trajectory.x[-1, 0]
     assert abs(m - m_fast) <= 1e-3 * m_fast
+
+
+#: ``thesis_wide`` state 87 of the sweep (seed 0): a 31 s flight, 1.08 s intervals at N = 30.
+LONG_FLIGHT = [
+    "initial.position=[43.97389897160605, -143.60095002324084, 229.86224977422512]",
+    "initial.velocity=[5.317757297379233, -12.17524095572232, -8.803995095078744]",
+    "initial.euler_deg=[8.219957372020337, 17.588033989224115, 0.0]",
+    "initial.omega=[0.1706141275897356, 0.03183568348414595, -0.10442092149363745]",
+]
+
+
+def _terminal_miss(scenario, result) -> float:
+    problem = scenario_problem(scenario)
+    xe = rk4_foh(problem.x0, result.trajectory.t, result.trajectory.u, problem.params,
+                 substeps=50)[-1]
+    return float(np.linalg.norm(xe[1:4] - problem.xf[1:4]))
+
+
+def test_long_intervals_get_more_rk4_steps():
+    """With 2 RK4 steps per 1.08 s interval (``substep_max_s = 0``: the former fixed count) the
+    plan converges but misses the target by more than 1 m when flown by a fine RK4; with the
+    steps set from the interval length (default ≤ 0.35 s: 4 steps) it lands."""
+    fixed = load_scenario("scenarios/thesis.toml", LONG_FLIGHT + ["planner.substep_max_s=0"])
+    _, coarse = solve_scenario(fixed)
+    assert coarse.converged and _terminal_miss(fixed, coarse) > 1.0
+    scenario = load_scenario("scenarios/thesis.toml", LONG_FLIGHT)
+    _, result = solve_scenario(scenario)
+    assert_lands(scenario, result)
+    assert _terminal_miss(scenario, result) < 0.2

@@ -16,6 +16,7 @@ position / velocity / attitude error) and the constraints (3.10)-(3.18) at every
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -53,11 +54,15 @@ def check(scenario, result) -> tuple[float, float, float, bool]:
     )
 
 
-def _stats(label: str, times, iters, ok, n) -> None:
+def _stats(label: str, times, iters, ok, n, cpu=None) -> None:
     t = 1e3 * np.asarray(times)
     print(f"{label:<28} n={n:<4d} converged {ok}/{n} ({100.0 * ok / n:.0f} %)  "
           f"time ms min/median/max {t.min():.0f} / {np.median(t):.0f} / {t.max():.0f}  "
           f"iterations min/median/max {min(iters)} / {int(np.median(iters))} / {max(iters)}")
+    if cpu is not None:  # process CPU time: what the load of a shared machine inflates less
+        c = 1e3 * np.asarray(cpu)
+        print(f"  CPU time ms min/median/max {c.min():.0f} / {np.median(c):.0f} / {c.max():.0f}"
+              f"  (load average {os.getloadavg()[0]:.2f})")
 
 
 def main() -> None:
@@ -69,15 +74,16 @@ def main() -> None:
     args = ap.parse_args()
 
     scenario = load_scenario(SCENARIOS / "thesis.toml")
-    times, iters, parts, conv = [], [], [], 0
+    times, cpu, iters, parts, conv = [], [], [], [], 0
     for _ in range(args.repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         plan, result = solve_scenario(scenario)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         iters.append(result.iterations)
         parts.append([result.timing[k] for k in ("discretize", "assembly", "solver")])
         conv += result.converged
-    _stats("thesis case", times, iters, conv, args.repeats)
+    _stats("thesis case", times, iters, conv, args.repeats, cpu)
     d, a, c = 1e3 * np.median(parts, axis=0)
     ipm = sum(h.solver_iterations for h in result.history)
     print(f"  median split: discretisation {d:.0f} ms, conic assembly {a:.0f} ms, Clarabel {c:.0f} ms "
@@ -89,17 +95,18 @@ def main() -> None:
 
     # warm-started re-plans from a state on the reference
     problem, cfg, ref = scenario_problem(scenario), scvx_settings(scenario), result.trajectory
-    times, iters, conv, dmass = [], [], 0, []
+    times, cpu, iters, conv, dmass = [], [], [], 0, []
     for r in range(args.repeats):
         i = (5, 10, 15, 20)[r % 4]
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         tail = tail_problem(problem, ref, i)
         warm = scvx(tail, cfg)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         iters.append(warm.iterations)
         conv += warm.converged
         dmass.append(abs(warm.trajectory.x[-1, 0] - ref.x[-1, 0]))
-    _stats("warm re-plan (N - i nodes)", times, iters, conv, args.repeats)
+    _stats("warm re-plan (N - i nodes)", times, iters, conv, args.repeats, cpu)
     print(f"  final mass within {max(dmass):.3f} kg of the reference's")
 
     for family in args.families:

@@ -134,6 +134,7 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "planner.virtual_control_weight": (0.0, None, True),
     "planner.trust_region_weight": (0.0, None, True),
     "planner.substeps": (1, 1000, False),
+    "planner.substep_max_s": (0.0, None, False),
     "planner.speed_margin": (0.0, MARGIN_MAX, False),
     "planner.throttle_rate_margin": (0.0, MARGIN_MAX, False),
     "planner.gimbal_rate_margin": (0.0, MARGIN_MAX, False),
