@@ -40,8 +40,14 @@ credits at least (1 - σ) of λ × the feasibility gain (the usual penalty-param
 2. **Watchdog** (ends the fast path): progress is a new best J, or a new best cost (by more
    than ``cost_stall``) of an iterate without virtual control and with defects below e_target. After ``watchdog`` iterations without
    progress, or a cycle (``cycle_window`` steps in a row within a factor 2 of each other, none
-   shrinking, and no progress over as many iterations), the loop returns to the best-J iterate
-   of the fast path, with w_tr ≥ α × its weight then, and continues in the strict phase.
+   shrinking, and no progress over as many iterations), the loop returns to the best-J
+   reference of the fast path *whose convex subproblem needed no virtual control* (the
+   best-J iterate if there is none), with w_tr ≥ α × its weight then, and continues in the
+   strict phase. (A reference whose linearisation cannot be met without ν is artificially
+   infeasible: from such a point — J may well be lowest there, its ℓ1 defects concentrated on
+   a few intervals — the ratio test converges to a stationary point of J that is no landing.
+   No-RCS state 442 of the sweep: from the best-J iterate the strict phase kept ν̂ at 0.28 for
+   40 iterations; from the best ν-free reference it converges in 45 iterations.)
 3. **Strict phase** (the ratio test, thresholds ρ0 < ρ1 < ρ2 = ``rho0, rho1, rho2``,
    α = ``tr_shrink``, β = ``tr_grow``):
 
@@ -234,6 +240,10 @@ class SCvxSettings:
     cycle_window, watchdog : int
         Steps in a row within a factor 2 that are a cycle; iterations without a new best J
         after which the fast path ends (module docstring).
+    watchdog_return : {"feasible", "best"}
+        Where the watchdog hands over to the strict phase: "feasible", the best-J reference
+        whose subproblem needed no virtual control (the best-J iterate if there is none);
+        "best", the best-J iterate (module docstring, item 2).
     warm_close : bool
         Close out from the first iteration when the problem has a ``guess`` (warm start).
     defect_reject, defect_target, defect_high : float
@@ -304,6 +314,7 @@ class SCvxSettings:
     loose_gap: float = 1e-5
     loose_feas: float = 1e-6
     sparse_dynamics: bool = True
+    watchdog_return: str = "feasible"
 
 
 @dataclass(frozen=True)
@@ -571,6 +582,7 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
     best = None  # (merit, state) of the best accepted iterate of the fast path
     since_best = 0
     best_cost = np.inf  # best cost of the fast path at defects below e_target, without ν
+    best_free = None  # (merit, state) of the best reference whose subproblem needed no ν
     for it in range(1, cfg.max_iterations + 1):
         tight = closing or loose is None
         sol, var = solve(w_tr, tight)
@@ -657,6 +669,9 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
             else:
                 status = "trust region collapsed"
             break
+        # the reference just linearised, and its J (for the watchdog's hand-over)
+        ref_state = (ref, disc, defect, defect_max, d_ref, cost_ref, w_tr)
+        ref_merit = cost_ref + lam * d_ref
         w_tr = min(max(w_tr_next, cfg.tr_weight_min), cfg.tr_weight_max)
         if accepted:
             ref, disc, defect, defect_max, d_ref, cost_ref = (new, disc_new, defect_new, max_new,
@@ -678,6 +693,8 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
             if (accepted and max_new <= cfg.defect_target and vc < cfg.vc_tolerance
                     and cost_new < best_cost - cfg.cost_stall):
                 best_cost, progress = cost_new, True
+            if vc < cfg.vc_tolerance and (best_free is None or ref_merit < best_free[0]):
+                best_free = (ref_merit, ref_state)  # a reference whose subproblem needs no ν
             since_best = 0 if progress else since_best + 1
             recent_steps = (recent_steps + [step])[-cfg.cycle_window:]
             cycling = (len(recent_steps) == cfg.cycle_window
@@ -685,7 +702,9 @@ def scvx(problem: SCvxProblem, settings: SCvxSettings = SCvxSettings()) -> SCvxR
                        and since_best >= cfg.cycle_window)
             if since_best >= cfg.watchdog or cycling:
                 strict, closing = True, False
-                ref, disc, defect, defect_max, d_ref, cost_ref, w_best = best[1]
+                back = best_free if (cfg.watchdog_return == "feasible"
+                                     and best_free is not None) else best
+                ref, disc, defect, defect_max, d_ref, cost_ref, w_best = back[1]
                 w_tr = min(max(w_best * cfg.tr_shrink, w_tr), cfg.tr_weight_max)
     return SCvxResult(ref, converged, status, it, time.perf_counter() - t_start, history, timing)
 

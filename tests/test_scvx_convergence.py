@@ -179,3 +179,36 @@ def test_long_intervals_get_more_rk4_steps():
     _, result = solve_scenario(scenario)
     assert_lands(scenario, result)
     assert _terminal_miss(scenario, result) < 0.2
+
+
+#: ``divert_no_rcs_wide`` state 442 of the sweep (seed 0), 7° cone: 131 m/s towards the pad at
+#: 373 m offset, 99 m/s down.
+STATE_442 = [
+    "initial.position=[-270.896658512014, -257.12299397400096, 500.0]",
+    "initial.velocity=[95.34056928870193, 90.49300481352945, -98.61933224436456]",
+    "initial.euler_deg=[-1.3040352175381196, -6.349979094441926, 0.0]",
+    "initial.omega=[-0.12729800465481572, -0.05438527956034256, 0.0]",
+]
+
+
+def test_watchdog_hands_over_at_a_reference_whose_subproblem_needs_no_virtual_control():
+    """State 442: the best-J iterate of the fast path is artificially infeasible (its subproblem
+    keeps ν̂ ≈ 0.28 however the trust region is set), and the strict phase started there ends at
+    the iteration limit; started from the best reference whose subproblem needed no ν, it
+    converges to a landing (N = 40 and the ratio test alone land it too: the state is
+    feasible)."""
+    scenario = _scenario(STATE_442)
+    problem = scenario_problem(scenario)
+    cfg = scvx_settings(scenario)
+    old = scvx(problem, dataclasses.replace(cfg, watchdog_return="best"))
+    assert not old.converged
+    assert min(h.virtual_control for h in old.history if h.strict) > 0.1
+    result = scvx(problem, cfg)
+    assert result.converged, result.status
+    assert any(h.strict for h in result.history)
+    # (it ends with the ratio test rejecting every step at the largest trust-region weight from
+    # a dynamically consistent reference, item 5 of the scvx docstring; checked independently:)
+    assert _terminal_miss(scenario, result) < 1.0
+    viol = constraint_violations(problem, result.trajectory)
+    tol = constraint_tolerances(problem)
+    assert all(viol[k] <= tol[k] for k in viol), viol
