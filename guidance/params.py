@@ -161,6 +161,10 @@ class PlannerSettings:
         trajectory's t_f from iteration to iteration). The default 0.35 s keeps the thesis case
         (Δt = 0.52 s) at 2 and gives a 31 s flight at N = 30 four steps; 0 disables it (always
         ``substeps``).
+    fallback_iterations : int
+        When SCvx does not converge, plan again from the first guess with the ratio test alone
+        for up to this many iterations (``pdgsim.planning.solve_scenario``; 0: no fallback).
+        Re-plans from a reference (recompute controller) do not use it.
     speed_margin, throttle_rate_margin, gimbal_rate_margin : float
         Room reserved for feedback (funnel, MPC), as fractions in [0, 0.9] of the Table 4.2
         limits: the SCvx subproblem imposes (1 − margin) × ``speed_max`` (3.13),
@@ -178,6 +182,7 @@ class PlannerSettings:
     trust_region_weight: float = 10.0
     substeps: int = 2
     substep_max_s: float = 0.35
+    fallback_iterations: int = 200
     speed_margin: float = 0.0
     throttle_rate_margin: float = 0.0
     gimbal_rate_margin: float = 0.0

@@ -75,6 +75,11 @@ credits at least (1 - σ) of λ × the feasibility gain (the usual penalty-param
    already at ``tr_weight_max``: the reference is then stationary for the ratio test and is
    returned if it is consistent (status ``"trust region collapsed"`` otherwise).
 
+Planning a scenario (``pdgsim.planning.solve_scenario``, not this function) adds a fallback: a
+landing this loop does not converge is planned again from the first guess with
+``adaptation="ratio"`` for up to ``planner.fallback_iterations`` iterations (no-RCS state 42 of
+the sweep: 60 iterations without convergence, then 179 of the ratio test to a landing).
+
 Also: w_ν may grow by ``vc_weight_growth`` after iterations that still need virtual control (1
 by default: the thesis' fixed w_ν); a numerically failed subproblem is retried once with
 w_tr × ``tr_weight_retry``; the trust-region term of s is counted N times (s is part of every

@@ -7,6 +7,8 @@ returns a :class:`pdgsim.files.planfile.Plan`.
 
 from __future__ import annotations
 
+import dataclasses
+
 from guidance.landing import LandingProblem, landing_problem
 from guidance.scvx import SCvxResult, SCvxSettings, scvx
 from pdgsim.files.planfile import Plan
@@ -44,8 +46,29 @@ def scvx_settings(scenario: Scenario) -> SCvxSettings:
 
 
 def solve_scenario(scenario: Scenario) -> tuple[Plan, SCvxResult]:
-    """Run SCvx on a scenario; the plan and the full SCvx outcome (status, history)."""
-    result = scvx(scenario_problem(scenario), scvx_settings(scenario))
+    """Run SCvx on a scenario; the plan and the full SCvx outcome (status, history).
+
+    When SCvx does not converge and ``planner.fallback_iterations`` > 0, the landing is planned
+    once more from the first guess with the ratio test alone (``adaptation = "ratio"``, the
+    trust-region rule of Mao, Szmuk and Açıkmeşe whose convergence argument is the method's;
+    slower, no fast path) for that many iterations. The result then reports both runs:
+    iterations and times added, histories concatenated, status ``"... (ratio-test
+    fallback)"``. A plan that converges the first time is never touched.
+    """
+    problem, cfg = scenario_problem(scenario), scvx_settings(scenario)
+    result = scvx(problem, cfg)
+    if not result.converged and scenario.planner.fallback_iterations > 0:
+        retry = scvx(problem, dataclasses.replace(
+            cfg, adaptation="ratio", max_iterations=scenario.planner.fallback_iterations))
+        timing = {k: result.timing.get(k, 0.0) + retry.timing.get(k, 0.0)
+                  for k in set(result.timing) | set(retry.timing)}
+        best = retry if retry.converged else result
+        result = SCvxResult(
+            trajectory=best.trajectory, converged=retry.converged,
+            status=f"{retry.status} (ratio-test fallback after {result.status})",
+            iterations=result.iterations + retry.iterations,
+            solve_time_s=result.solve_time_s + retry.solve_time_s,
+            history=result.history + retry.history, timing=timing)
     traj = result.trajectory
     plan = Plan(
         t=traj.t,

@@ -212,3 +212,31 @@ def test_watchdog_hands_over_at_a_reference_whose_subproblem_needs_no_virtual_co
     viol = constraint_violations(problem, result.trajectory)
     tol = constraint_tolerances(problem)
     assert all(viol[k] <= tol[k] for k in viol), viol
+
+
+#: ``divert_no_rcs_wide`` state 42 of the sweep (seed 0), 7° cone.
+STATE_42 = [
+    "initial.position=[255.9574489182055, -258.2100698248678, 500.0]",
+    "initial.velocity=[-89.89935791907777, 90.69054088327721, -97.30935534597953]",
+    "initial.euler_deg=[-3.82811649185168, -1.8045697511055327, 0.0]",
+    "initial.omega=[0.14468390277311083, 0.07574047416995117, 0.0]",
+    "constraints.gimbal_max_deg=7.0",
+]
+
+
+@pytest.mark.slow
+def test_ratio_test_fallback_plans_a_landing_the_default_rules_miss():
+    """State 42: the fast path and the strict phase end at the iteration limit; planned again
+    with the ratio test alone (``planner.fallback_iterations``) it converges to a landing."""
+    without = _scenario(STATE_42 + ["planner.fallback_iterations=0"])
+    _, first = solve_scenario(without)
+    assert not first.converged
+    scenario = _scenario(STATE_42)
+    _, result = solve_scenario(scenario)
+    assert result.converged and "fallback" in result.status
+    assert result.iterations > first.iterations
+    problem = scenario_problem(scenario)
+    assert _terminal_miss(scenario, result) < 1.0
+    viol = constraint_violations(problem, result.trajectory)
+    tol = constraint_tolerances(problem)
+    assert all(viol[k] <= tol[k] for k in viol), viol

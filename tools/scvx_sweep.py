@@ -80,6 +80,7 @@ def plan_one(scenario_file: Path, overrides: list[str]) -> dict:
     plan, result = solve_scenario(scenario)
     elapsed = time.perf_counter() - t0
     rec = {"overrides": overrides, "status": result.status, "iterations": result.iterations,
+           "fallback": "fallback" in result.status,
            "time_s": elapsed, "final_mass": float(plan.x[-1, 0]), "tf": float(plan.t[-1]),
            "rejected": sum(not h.accepted for h in result.history),
            "virtual_control": float(min((h.virtual_control for h in result.history
@@ -105,6 +106,10 @@ def summarise(label: str, records: list[dict], scenario_file: Path) -> str:
     if records:
         lines.append("  iterations  " + _percentiles([r["iterations"] for r in records]))
         lines.append("  time ms     " + _percentiles([1e3 * r["time_s"] for r in records]))
+        nfb = sum(r.get("fallback", False) for r in records)
+        if nfb:
+            lines.append(f"  ratio-test fallback (planner.fallback_iterations) used on {nfb}, "
+                         f"converged on {sum(r['ok'] for r in records if r.get('fallback'))}")
         lines.append("  rejected steps per plan  "
                      + _percentiles([r["rejected"] for r in records]))
         hist = np.bincount([r["iterations"] for r in records])

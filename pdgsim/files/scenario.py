@@ -135,6 +135,7 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "planner.trust_region_weight": (0.0, None, True),
     "planner.substeps": (1, 1000, False),
     "planner.substep_max_s": (0.0, None, False),
+    "planner.fallback_iterations": (0, 100000, False),
     "planner.speed_margin": (0.0, MARGIN_MAX, False),
     "planner.throttle_rate_margin": (0.0, MARGIN_MAX, False),
     "planner.gimbal_rate_margin": (0.0, MARGIN_MAX, False),
