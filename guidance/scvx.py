@@ -356,6 +356,7 @@ class SCvxResult:
     solve_time_s: float
     history: list[IterationRecord] = field(default_factory=list)
     timing: dict[str, float] = field(default_factory=dict)  # wall time per part, s
+    fallback: bool = False  # planned again with the ratio test (pdgsim.planning.solve_scenario)
 
 
 def dynamics_pattern(problem: SCvxProblem, probes: int = 3, seed: int = 0) -> np.ndarray:

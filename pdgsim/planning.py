@@ -52,8 +52,8 @@ def solve_scenario(scenario: Scenario) -> tuple[Plan, SCvxResult]:
     once more from the first guess with the ratio test alone (``adaptation = "ratio"``, the
     trust-region rule of Mao, Szmuk and Açıkmeşe whose convergence argument is the method's;
     slower, no fast path) for that many iterations. The result then reports both runs:
-    iterations and times added, histories concatenated, status ``"... (ratio-test
-    fallback)"``. A plan that converges the first time is never touched.
+    iterations and times added, histories concatenated, the status of the second run and
+    ``fallback = True``. A plan that converges the first time is never touched.
     """
     problem, cfg = scenario_problem(scenario), scvx_settings(scenario)
     result = scvx(problem, cfg)
@@ -65,7 +65,7 @@ def solve_scenario(scenario: Scenario) -> tuple[Plan, SCvxResult]:
         best = retry if retry.converged else result
         result = SCvxResult(
             trajectory=best.trajectory, converged=retry.converged,
-            status=f"{retry.status} (ratio-test fallback after {result.status})",
+            status=retry.status, fallback=True,
             iterations=result.iterations + retry.iterations,
             solve_time_s=result.solve_time_s + retry.solve_time_s,
             history=result.history + retry.history, timing=timing)

@@ -131,7 +131,8 @@ def test_a_scenario_whose_x0_differs_from_the_plan_gets_a_note(plan_file, tmp_pa
 
 def test_scvx_non_convergence_exits_1_without_a_log(tmp_path, capsys) -> None:
     out = tmp_path / "never.mcap"
-    rc = main(_run_args(None, out, "--set", "planner.nodes=5", "--set", "planner.max_iterations=1"))
+    rc = main(_run_args(None, out, "--set", "planner.nodes=5", "--set", "planner.max_iterations=1",
+                        "--set", "planner.fallback_iterations=0"))
     err = _err_lines(capsys)
     assert rc == 1
     assert len(err) == 1 and "SCvx did not converge" in err[0]

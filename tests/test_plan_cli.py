@@ -48,7 +48,8 @@ def test_overrides_reach_the_planner(tmp_path):
 
 def test_not_converged_exits_1_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "plan.npz"
-    assert main(["plan", THESIS, "--set", "planner.max_iterations=1", "--out", str(out)]) == 1
+    assert main(["plan", THESIS, "--set", "planner.max_iterations=1", "--set",
+                 "planner.fallback_iterations=0", "--out", str(out)]) == 1
     err = capsys.readouterr().err
     assert "did not converge" in err and "iteration limit" in err
     assert not out.exists()
@@ -57,7 +58,8 @@ def test_not_converged_exits_1_and_writes_nothing(tmp_path, capsys):
 def test_infeasible_landing_says_so(tmp_path, capsys):
     out = tmp_path / "plan.npz"
     code = main(["plan", THESIS, "--set", "constraints.thrust_max=3.0e5", "--set",
-                 "planner.max_iterations=6", "--out", str(out)])
+                 "planner.max_iterations=6", "--set", "planner.fallback_iterations=0",
+                 "--out", str(out)])
     assert code == 1
     assert "infeasible" in capsys.readouterr().err
     assert not out.exists()

@@ -233,7 +233,7 @@ def test_ratio_test_fallback_plans_a_landing_the_default_rules_miss():
     assert not first.converged
     scenario = _scenario(STATE_42)
     _, result = solve_scenario(scenario)
-    assert result.converged and "fallback" in result.status
+    assert result.converged and result.fallback
     assert result.iterations > first.iterations
     problem = scenario_problem(scenario)
     assert _terminal_miss(scenario, result) < 1.0

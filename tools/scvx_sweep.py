@@ -80,7 +80,7 @@ def plan_one(scenario_file: Path, overrides: list[str]) -> dict:
     plan, result = solve_scenario(scenario)
     elapsed = time.perf_counter() - t0
     rec = {"overrides": overrides, "status": result.status, "iterations": result.iterations,
-           "fallback": "fallback" in result.status,
+           "fallback": bool(result.fallback),
            "time_s": elapsed, "final_mass": float(plan.x[-1, 0]), "tf": float(plan.t[-1]),
            "rejected": sum(not h.accepted for h in result.history),
            "virtual_control": float(min((h.virtual_control for h in result.history
