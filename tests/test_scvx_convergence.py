@@ -150,3 +150,93 @@ def test_watchdog_lets_a_productive_fast_path_finish():
     assert fast_only.converged
     m, m_fast = result.trajectory.x[-1, 0], fast_only.trajectory.x[-1, 0]
     assert abs(m - m_fast) <= 1e-3 * m_fast
+
+
+#: ``thesis_wide`` state 87 of the sweep (seed 0): a 31 s flight, 1.08 s intervals at N = 30.
+LONG_FLIGHT = [
+    "initial.position=[43.97389897160605, -143.60095002324084, 229.86224977422512]",
+    "initial.velocity=[5.317757297379233, -12.17524095572232, -8.803995095078744]",
+    "initial.euler_deg=[8.219957372020337, 17.588033989224115, 0.0]",
+    "initial.omega=[0.1706141275897356, 0.03183568348414595, -0.10442092149363745]",
+]
+
+
+def _terminal_miss(scenario, result) -> float:
+    problem = scenario_problem(scenario)
+    xe = rk4_foh(problem.x0, result.trajectory.t, result.trajectory.u, problem.params,
+                 substeps=50)[-1]
+    return float(np.linalg.norm(xe[1:4] - problem.xf[1:4]))
+
+
+def test_long_intervals_get_more_rk4_steps():
+    """With 2 RK4 steps per 1.08 s interval (``substep_max_s = 0``: the former fixed count) the
+    plan converges but misses the target by more than 1 m when flown by a fine RK4; with the
+    steps set from the interval length (default ≤ 0.35 s: 4 steps) it lands."""
+    fixed = load_scenario("scenarios/thesis.toml", LONG_FLIGHT + ["planner.substep_max_s=0"])
+    _, coarse = solve_scenario(fixed)
+    assert coarse.converged and _terminal_miss(fixed, coarse) > 1.0
+    scenario = load_scenario("scenarios/thesis.toml", LONG_FLIGHT)
+    _, result = solve_scenario(scenario)
+    assert_lands(scenario, result)
+    assert _terminal_miss(scenario, result) < 0.2
+
+
+#: ``divert_no_rcs_wide`` state 442 of the sweep (seed 0), 7° cone: 131 m/s towards the pad at
+#: 373 m offset, 99 m/s down.
+STATE_442 = [
+    "initial.position=[-270.896658512014, -257.12299397400096, 500.0]",
+    "initial.velocity=[95.34056928870193, 90.49300481352945, -98.61933224436456]",
+    "initial.euler_deg=[-1.3040352175381196, -6.349979094441926, 0.0]",
+    "initial.omega=[-0.12729800465481572, -0.05438527956034256, 0.0]",
+]
+
+
+def test_watchdog_hands_over_at_a_reference_whose_subproblem_needs_no_virtual_control():
+    """State 442: the best-J iterate of the fast path is artificially infeasible (its subproblem
+    keeps ν̂ ≈ 0.28 however the trust region is set), and the strict phase started there ends at
+    the iteration limit; started from the best reference whose subproblem needed no ν, it
+    converges to a landing (N = 40 and the ratio test alone land it too: the state is
+    feasible)."""
+    scenario = _scenario(STATE_442)
+    problem = scenario_problem(scenario)
+    cfg = scvx_settings(scenario)
+    old = scvx(problem, dataclasses.replace(cfg, watchdog_return="best"))
+    assert not old.converged
+    assert min(h.virtual_control for h in old.history if h.strict) > 0.1
+    result = scvx(problem, cfg)
+    assert result.converged, result.status
+    assert any(h.strict for h in result.history)
+    # (it ends with the ratio test rejecting every step at the largest trust-region weight from
+    # a dynamically consistent reference, item 5 of the scvx docstring; checked independently:)
+    assert _terminal_miss(scenario, result) < 1.0
+    viol = constraint_violations(problem, result.trajectory)
+    tol = constraint_tolerances(problem)
+    assert all(viol[k] <= tol[k] for k in viol), viol
+
+
+#: ``divert_no_rcs_wide`` state 42 of the sweep (seed 0), 7° cone.
+STATE_42 = [
+    "initial.position=[255.9574489182055, -258.2100698248678, 500.0]",
+    "initial.velocity=[-89.89935791907777, 90.69054088327721, -97.30935534597953]",
+    "initial.euler_deg=[-3.82811649185168, -1.8045697511055327, 0.0]",
+    "initial.omega=[0.14468390277311083, 0.07574047416995117, 0.0]",
+    "constraints.gimbal_max_deg=7.0",
+]
+
+
+@pytest.mark.slow
+def test_ratio_test_fallback_plans_a_landing_the_default_rules_miss():
+    """State 42: the fast path and the strict phase end at the iteration limit; planned again
+    with the ratio test alone (``planner.fallback_iterations``) it converges to a landing."""
+    without = _scenario(STATE_42 + ["planner.fallback_iterations=0"])
+    _, first = solve_scenario(without)
+    assert not first.converged
+    scenario = _scenario(STATE_42)
+    _, result = solve_scenario(scenario)
+    assert result.converged and result.fallback
+    assert result.iterations > first.iterations
+    problem = scenario_problem(scenario)
+    assert _terminal_miss(scenario, result) < 1.0
+    viol = constraint_violations(problem, result.trajectory)
+    tol = constraint_tolerances(problem)
+    assert all(viol[k] <= tol[k] for k in viol), viol
