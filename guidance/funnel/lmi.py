@@ -117,6 +117,10 @@ def sym_from_entries(v: np.ndarray, n: int) -> np.ndarray:
 #: a few per cent of these small values and the certificate failed.
 MULT_SCALE = 1.0e-3
 
+#: Iterative-refinement steps per KKT solve that the funnel synthesis asks for in the first
+#: Clarabel settings it tries (:attr:`FunnelSDP.refinement_steps`; Clarabel's default is 10).
+REFINEMENT_STEPS = 1
+
 
 @dataclass(frozen=True)
 class SDPSolution:
@@ -449,6 +453,12 @@ class FunnelSDP:
         self.max_threads = 1
         self.chordal = False
         self.on_retry = None
+        #: iterative-refinement steps per KKT solve in the first settings of the default sequence
+        #: (None: Clarabel's default, 10); retries and explicit ``attempts`` keep the default.
+        #: The synthesis sets :data:`REFINEMENT_STEPS`: measured at N = 10 (channel SDP, 25-26
+        #: iterations either way) one step cuts the CPU time of a solve by ~20 % (the KKT solves
+        #: from 27 % to 12 % of it), and the N = 5, 10, 30 funnels pass the certificate as before.
+        self.refinement_steps: int | None = None
         # Clarabel settings tried in turn on NumericalError / InsufficientProgress
         # (static regularisation 1e-7: the default 1e-8 stalls on these SDPs). Measured on the
         # thesis case (N = 30): the channel SDP stalls after 9 iterations with "default" and
@@ -523,7 +533,8 @@ class FunnelSDP:
         t0 = time.perf_counter()
         if solver == "clarabel":
             sol, status = None, ""
-            for name, opts in (self.clarabel_attempts if attempts is None else attempts):
+            sequence = self.clarabel_attempts if attempts is None else attempts
+            for k, (name, opts) in enumerate(sequence):
                 if sol is not None and self.on_retry is not None:
                     self.on_retry(f"{status} after {sol.iterations} its; retrying {name}")
                 st = clarabel.DefaultSettings()
@@ -543,6 +554,8 @@ class FunnelSDP:
                     st.max_step_fraction = opts["max_step_fraction"]
                 if "iterative_refinement_enable" in opts:
                     st.iterative_refinement_enable = opts["iterative_refinement_enable"]
+                if attempts is None and k == 0 and self.refinement_steps is not None:
+                    st.iterative_refinement_max_iter = self.refinement_steps
                 sol = clarabel.DefaultSolver(P, self.q, A, b, self.cones, st).solve()
                 status = str(sol.status)
                 if status not in ("NumericalError", "InsufficientProgress"):
