@@ -58,7 +58,11 @@ class FunnelSettings:
         both neighbours, the smallest passing c elsewhere (kept when it passes the checks). On
         the thesis case at N = 30 it raises the entry from 55 / 72 / 97 / 87 % of (4.4) to
         60 / 77 / 98 / 87 % (r, v, Θ, ω) for one more solve; the decay margin falls from -0.015
-        to -0.005 1/s.
+        to -0.005 1/s. The last bisection step is solved together with the refinement when a
+        failing c is known (c_lo where the c_lo funnel met the checks, the step's c elsewhere):
+        when it passes, that is the funnel the step followed by the refinement gives when the
+        step's c passes, for one solve fewer (the thesis case at N = 30: 3 channel solves, not
+        4); when it misses, the step and the refinement follow (one solve more).
     rate_limits : str
         The rate limits (3.17) of the scenario for the law in the funnel
         (:mod:`guidance.funnel.rates`): ``"check"`` (default) checked and reported in the

@@ -448,6 +448,10 @@ def synthesize_funnel(
             if cert.passed and decay.worst_decay <= 0.0:
                 break
             say(f"funnel: c = {c_used} misses the fresh checks; trying c = {c_c}")
+            if callable(sol_c):  # a fallback the search did not solve (see _decay_search)
+                sol_c = sol_c()
+                if sol_c is None:
+                    continue
             final, cert = certified(sol_c, gamma_c)
             decay = fresh_decay(final)
             rcheck = fresh_rates(final)
@@ -631,9 +635,14 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
     -------
     (candidates, found) : ``found``: the funnels that met the check, as (sol, γ, label of c),
     smallest c (largest funnel) first (``sol0``, zeros and "0" when the γ = 0 funnel meets it;
-    with ``settings.window_refine`` the per-window c, ordered by its mean); when none
-    did, one entry: the funnel closest to meeting it (the smallest max V̇ + αV among the solves
-    with status Solved, else among all)
+    with ``settings.window_refine`` the per-window c, ordered by its mean; a fallback
+    candidate not solved yet is a callable returning the funnel when it meets the check, else
+    None); when none did, one entry: the funnel closest to meeting it (the smallest max
+    V̇ + αV among the solves with status Solved, else among all)
+
+    With ``settings.window_refine`` the last bisection step is solved together with the window
+    refinement (see the loop): the same funnel as the step followed by the refinement when the
+    step's c passes, for one solve less.
     """
     timings = {} if timings is None else timings
 
@@ -658,9 +667,69 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
     g_time = time.perf_counter() - tg
     timings["gamma_sampling_s"] = timings.get("gamma_sampling_s", 0.0) + g_time
     lo, hi, c, lo_ok = 0.0, math.inf, 0.5, None
-    passed: list[tuple[float, SDPSolution, np.ndarray]] = []
+    passed: list[tuple[float, SDPSolution | Callable, np.ndarray, str]] = []
     tried: list[tuple[bool, float, SDPSolution, np.ndarray, float]] = []
+
+    def window(lo: float, lo_ok: np.ndarray, top: float) -> tuple[np.ndarray, np.ndarray]:
+        """c per node: ``lo`` where the ``lo`` funnel met the checks in the window and in both
+        neighbours (γ of node i enters the intervals beside it), ``top`` elsewhere."""
+        ok_nb = lo_ok.copy()
+        ok_nb[1:] &= lo_ok[:-1]
+        ok_nb[:-1] &= lo_ok[1:]
+        return ok_nb, np.where(ok_nb, lo, top)
+
+    def window_solve(it: int, lo: float, ok_nb: np.ndarray, top: float, c_node: np.ndarray):
+        """Solve and check the per-window c; the funnel when it meets the check, else None."""
+        say(f"funnel: window refinement: c = {lo:.4g} at {int(ok_nb.sum())} of "
+            f"{len(ok_nb)} nodes, {top:.4g} elsewhere, solving SDP ...")
+        try:
+            sol = sdp.solve(c_node[:, None] * g_hat, Qmax_h, solver=inner, tol=s.search_tol)
+        except (FunnelSolveFailed, FunnelInfeasible) as exc:
+            say(f"funnel: window refinement: {exc}")
+            return None
+        timings["sdp_search_s"] = timings.get("sdp_search_s", 0.0) + sol.solve_time_s
+        dc, ok, _ = check(sol)
+        record(it, sol, fill_ratio(sol.Q[0], sol0.Q[0]), c_node[:, None] * g_hat, 0.0)
+        say(f"funnel: window refinement: decay check: {describe_decay(dc)}")
+        if not ok:
+            return None
+        label = f"{lo:.4g} at {int(ok_nb.sum())} nodes, {top:.4g} at {int((~ok_nb).sum())}"
+        return float(c_node.mean()), sol, c_node[:, None] * g_hat, label
+
+    def deferred(c: float) -> Callable[[], SDPSolution | None]:
+        """The uniform c funnel, solved and checked when asked (a fallback candidate)."""
+        def run() -> SDPSolution | None:
+            say(f"funnel: gamma = {c:.4g} x sampled (the bisection step the window refinement "
+                "took the place of), solving SDP ...")
+            try:
+                sol = sdp.solve(c * g_hat, Qmax_h, solver=inner, tol=s.search_tol)
+            except (FunnelSolveFailed, FunnelInfeasible) as exc:
+                say(f"funnel: {exc}")
+                return None
+            timings["sdp_search_s"] = timings.get("sdp_search_s", 0.0) + sol.solve_time_s
+            dc, ok, _ = check(sol)
+            record(len(tried) + 2, sol, fill_ratio(sol.Q[0], sol0.Q[0]), c * g_hat, 0.0)
+            say(f"funnel: decay check: {describe_decay(dc)}")
+            return sol if ok else None
+        return run
+
+    merged = False
     for it in range(1, s.max_iterations + 1):
+        if (s.window_refine and it == s.max_iterations and lo > 0.0 and math.isfinite(hi)
+                and it > 1):
+            # The last bisection step c = (lo + hi)/2 and the window refinement in one solve:
+            # c_lo where the c_lo funnel met the checks (and both neighbours), c elsewhere. When
+            # it meets the check this is the funnel the bisection step followed by the
+            # refinement gives when c passes (the thesis case), one solve fewer; the uniform c
+            # funnel stays a fallback candidate, solved only when asked. When it misses, the
+            # bisection step and the refinement follow as before (one solve more).
+            ok_nb, c_node = window(lo, lo_ok, c)
+            if np.any(ok_nb):
+                found = window_solve(it, lo, ok_nb, c, c_node)
+                if found is not None:
+                    passed.extend([found, (c, deferred(c), c * g_hat, f"{c:.4g}")])
+                    merged = True
+                    break
         say(f"funnel: iteration {it}: gamma = {c:.4g} x sampled, solving SDP ...")
         try:
             sol = sdp.solve(c * g_hat, Qmax_h, solver=inner, tol=s.search_tol)
@@ -683,31 +752,15 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
         else:
             lo, lo_ok = c, node_ok
         c = 0.5 * (lo + hi) if math.isfinite(hi) else 2.0 * c
-    if s.window_refine and passed and lo > 0.0:
+    if s.window_refine and passed and lo > 0.0 and not merged:
         # per node window: c_lo where the c_lo funnel met the checks in the window and in both
-        # neighbours (γ of node i enters the intervals beside it), c_hi elsewhere. A smaller γ
-        # only relaxes the LMIs, so the entry is at least that of c_hi.
-        ok_nb = lo_ok.copy()
-        ok_nb[1:] &= lo_ok[:-1]
-        ok_nb[:-1] &= lo_ok[1:]
-        c_node = np.where(ok_nb, lo, hi)
+        # neighbours, c_hi elsewhere. A smaller γ only relaxes the LMIs, so the entry is at
+        # least that of c_hi.
+        ok_nb, c_node = window(lo, lo_ok, hi)
         if np.any(ok_nb):
-            say(f"funnel: window refinement: c = {lo:.4g} at {int(ok_nb.sum())} of "
-                f"{len(ok_nb)} nodes, {hi:.4g} elsewhere, solving SDP ...")
-            try:
-                sol = sdp.solve(c_node[:, None] * g_hat, Qmax_h, solver=inner, tol=s.search_tol)
-            except (FunnelSolveFailed, FunnelInfeasible) as exc:
-                say(f"funnel: window refinement: {exc}; keeping c = {hi:.4g}")
-            else:
-                timings["sdp_search_s"] = timings.get("sdp_search_s", 0.0) + sol.solve_time_s
-                dc, ok, _ = check(sol)
-                record(len(tried) + 1, sol, fill_ratio(sol.Q[0], sol0.Q[0]),
-                       c_node[:, None] * g_hat, 0.0)
-                say(f"funnel: window refinement: decay check: {describe_decay(dc)}")
-                if ok:
-                    label = (f"{lo:.4g} at {int(ok_nb.sum())} nodes, {hi:.4g} at "
-                             f"{int((~ok_nb).sum())}")
-                    passed.append((float(c_node.mean()), sol, c_node[:, None] * g_hat, label))
+            found = window_solve(len(tried) + 1, lo, ok_nb, hi, c_node)
+            if found is not None:
+                passed.append(found)
     if passed:
         return [(sol, gamma, label) for _c, sol, gamma, label in
                 sorted(passed, key=lambda r: r[0])], True
