@@ -5,8 +5,9 @@
                                  [--set KEY=VALUE ...] [--save-dir DIR]
 
 For each variant: min / median / max over the repeats of the whole synthesis wall time, the
-number of SDP solves, the median SDP time per solve and per solver iteration, the certificate
-margin and the entry projections at t_0 (eq. 4.4); the CPU time of the process over the
+number of SDP solves, the median SDP time per solve and per solver iteration (for the last
+repeat also the iterations and seconds of every solve), the certificate margin and the entry
+projections at t_0 (eq. 4.4); the CPU time of the process over the
 synthesis (less sensitive to other jobs on a shared machine than the wall time), and the parts
 of the synthesis (``FunnelResult.timings``: SDP solves of γ = 0 and of the search, re-solves for
 the certificate, γ sampling, decay and rate checks of the search and of the result, a-posteriori
@@ -74,6 +75,8 @@ def main(argv: list[str] | None = None) -> int:
             for key, value in res.timings.items():
                 parts.setdefault(key, []).append(value)
             solves.append(len(res.iterations))
+            its = "/".join(str(it.solver_iterations) for it in res.iterations)
+            secs = "/".join(f"{it.solve_time_s:.1f}" for it in res.iterations)
             for it in res.iterations:
                 sdp_times.append(it.solve_time_s)
                 per_iter.append(it.solve_time_s / max(it.solver_iterations, 1))
@@ -87,20 +90,23 @@ def main(argv: list[str] | None = None) -> int:
                 out.mkdir(parents=True, exist_ok=True)
                 save_plan(with_funnel(plan, res), out / f"funnel_{variant}.npz")
         rows.append((variant, len(plan.t), totals, solves, sdp_times, per_iter, outcome, proj,
-                     cpu, parts))
+                     cpu, parts, (its, secs) if solves else None))
 
     print()
     print(f"funnel synthesis on {args.scenario} ({args.repeats} repeat(s)); times in s, "
           "min / median / max")
     print(f"{'variant':9s} {'N':>3s} {'total':>25s} {'SDP solves':>10s} {'SDP per solve':>25s} "
           f"{'s per IPM it':>12s}  outcome")
-    for variant, n, totals, solves, sdp, per_it, outcome, proj, cpu, parts in rows:
+    for variant, n, totals, solves, sdp, per_it, outcome, proj, cpu, parts, last in rows:
         ns = f"{statistics.median(solves):.0f}" if solves else "-"
         pit = f"{statistics.median(per_it):.2f}" if per_it else "-"
         print(f"{variant:9s} {n:3d} {_stats(totals):>25s} {ns:>10s} {_stats(sdp):>25s} "
               f"{pit:>12s}  {outcome}")
         if proj is not None:
             print(f"{'':13s}entry t0: {format_projection(proj)}")
+        if last is not None:
+            print(f"{'':13s}last repeat: solver iterations per SDP {last[0]}, "
+                  f"seconds {last[1]}")
         if cpu:
             print(f"{'':13s}CPU time of the synthesis: {_stats(cpu)}")
         for key, values in parts.items():
