@@ -117,10 +117,6 @@ def sym_from_entries(v: np.ndarray, n: int) -> np.ndarray:
 #: a few per cent of these small values and the certificate failed.
 MULT_SCALE = 1.0e-3
 
-#: Iterative-refinement steps per KKT solve that the funnel synthesis asks for in the first
-#: Clarabel settings it tries (:attr:`FunnelSDP.refinement_steps`; Clarabel's default is 10).
-REFINEMENT_STEPS = 1
-
 
 @dataclass(frozen=True)
 class SDPSolution:
@@ -454,10 +450,13 @@ class FunnelSDP:
         self.chordal = False
         self.on_retry = None
         #: iterative-refinement steps per KKT solve in the first settings of the default sequence
-        #: (None: Clarabel's default, 10); retries and explicit ``attempts`` keep the default.
-        #: The synthesis sets :data:`REFINEMENT_STEPS`: measured at N = 10 (channel SDP, 25-26
-        #: iterations either way) one step cuts the CPU time of a solve by ~20 % (the KKT solves
-        #: from 27 % to 12 % of it), and the N = 5, 10, 30 funnels pass the certificate as before.
+        #: (None, the default: Clarabel's 10); retries and explicit ``attempts`` keep Clarabel's.
+        #: Measured at N = 10 (channel SDP, 25-26 iterations either way) one step cuts the CPU
+        #: time of a solve by ~20 % (the KKT solves from 27 % to 12 % of it), the N = 5, 10, 30
+        #: funnels pass the certificate and N = 30 gives the same funnel to 4 digits; but the
+        #: point moves by ~1e-4 relative (N = 5), enough for the cone-held re-plan of
+        #: tests/test_recompute.py (on the N = 5 funnel) to stop at SCvx's iteration limit, so
+        #: the synthesis does not set it.
         self.refinement_steps: int | None = None
         # Clarabel settings tried in turn on NumericalError / InsufficientProgress
         # (static regularisation 1e-7: the default 1e-8 stalls on these SDPs). Measured on the
