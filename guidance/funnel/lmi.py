@@ -449,6 +449,15 @@ class FunnelSDP:
         self.max_threads = 1
         self.chordal = False
         self.on_retry = None
+        #: iterative-refinement steps per KKT solve in the first settings of the default sequence
+        #: (None, the default: Clarabel's 10); retries and explicit ``attempts`` keep Clarabel's.
+        #: Measured at N = 10 (channel SDP, 25-26 iterations either way) one step cuts the CPU
+        #: time of a solve by ~20 % (the KKT solves from 27 % to 12 % of it), the N = 5, 10, 30
+        #: funnels pass the certificate and N = 30 gives the same funnel to 4 digits; but the
+        #: point moves by ~1e-4 relative (N = 5), enough for the cone-held re-plan of
+        #: tests/test_recompute.py (on the N = 5 funnel) to stop at SCvx's iteration limit, so
+        #: the synthesis does not set it.
+        self.refinement_steps: int | None = None
         # Clarabel settings tried in turn on NumericalError / InsufficientProgress
         # (static regularisation 1e-7: the default 1e-8 stalls on these SDPs). Measured on the
         # thesis case (N = 30): the channel SDP stalls after 9 iterations with "default" and
@@ -523,7 +532,8 @@ class FunnelSDP:
         t0 = time.perf_counter()
         if solver == "clarabel":
             sol, status = None, ""
-            for name, opts in (self.clarabel_attempts if attempts is None else attempts):
+            sequence = self.clarabel_attempts if attempts is None else attempts
+            for k, (name, opts) in enumerate(sequence):
                 if sol is not None and self.on_retry is not None:
                     self.on_retry(f"{status} after {sol.iterations} its; retrying {name}")
                 st = clarabel.DefaultSettings()
@@ -543,6 +553,8 @@ class FunnelSDP:
                     st.max_step_fraction = opts["max_step_fraction"]
                 if "iterative_refinement_enable" in opts:
                     st.iterative_refinement_enable = opts["iterative_refinement_enable"]
+                if attempts is None and k == 0 and self.refinement_steps is not None:
+                    st.iterative_refinement_max_iter = self.refinement_steps
                 sol = clarabel.DefaultSolver(P, self.q, A, b, self.cones, st).solve()
                 status = str(sol.status)
                 if status not in ("NumericalError", "InsufficientProgress"):
