@@ -109,7 +109,7 @@ def main() -> None:
     _stats("warm re-plan (N - i nodes)", times, iters, conv, args.repeats, cpu)
     print(f"  final mass within {max(dmass):.3f} kg of the reference's")
 
-    for family in args.families:
+    for family in args.families if args.random > 0 else ():
         times, iters, ok, worst = [], [], 0, [0.0, 0.0, 0.0]
         bad = []
         for i in range(args.random):
