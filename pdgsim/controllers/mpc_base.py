@@ -103,7 +103,6 @@ class MPCController:
         self.period = 1.0 / scenario.sim.sample_rate_hz
         self.method = s.discretization
         self.Q = np.asarray(plan.Q, float)
-        self.K = np.asarray(plan.K, float)
         self.law = funnel_law(plan.t, plan.x, plan.u, plan.Q, plan.Y, self.p)
         te, xe, ue = extend_reference(self.t_nodes, np.asarray(plan.x, float),
                                       np.asarray(plan.u, float),

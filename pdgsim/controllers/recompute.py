@@ -342,10 +342,8 @@ class RecomputeController:
         self.laws.append((float(t), law.t, law.x, law.Q[:law.solved]))
         self.final_time = float(law.t[-1])
         if self._mpc is not None:
-            Q, Y = law.Q, law.Y
-            K = np.swapaxes(np.linalg.solve(Q, np.swapaxes(Y, 1, 2)), 1, 2)  # K_i = Y_i Q_i⁻¹
             plan = Plan(t=law.t, x=law.x, u=law.u, converged=True, iterations=0,
-                        solve_time_s=0.0, scenario="", Q=Q, Y=Y, K=K)
+                        solve_time_s=0.0, scenario="", Q=law.Q, Y=law.Y)
             mpc = FunnelMPCController(plan, self._sc, self._rate_limits)
             mpc.continue_from(self._mpc)
             self._mpc = mpc

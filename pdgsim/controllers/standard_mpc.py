@@ -114,7 +114,7 @@ class StandardMPCController(MPCController):
             _, k_lqr = self._dare(a_n, b_n)
             # the funnel gain K_N (thesis); where A_N + B_N K_N is not stable (the last nodes of
             # the thesis plan: no full-dimensional X_N exists) the LQR gain of the DARE
-            for gain, k_gain in (("funnel", self.K[k]), ("lqr", k_lqr)):
+            for gain, k_gain in (("funnel", np.asarray(self._plan.K[k], float)), ("lqr", k_lqr)):
                 if k_gain is None:
                     continue
                 try:
