@@ -38,6 +38,14 @@ def _safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
 
 
+def _save(fig, path: Path, plt) -> Path:
+    """Lay out, write (PNG, 110 dpi) and close one figure."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _pairs(rows: list[dict[str, str]], manifest: dict[str, Any]) -> list[tuple[str, str]]:
     ctrls = manifest.get("controllers") or sorted({r["controller"] for r in rows})
     plants = manifest.get("plants") or sorted({r["plant"] for r in rows})
@@ -78,11 +86,7 @@ def success_figures(rows, manifest, out: Path, plt) -> list[Path]:
         ax.set_ylim(-5, 105)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        path = out / f"success_vs_{_safe(key)}.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_save(fig, out / f"success_vs_{_safe(key)}.png", plt))
     return paths
 
 
@@ -110,11 +114,7 @@ def error_figures(rows, manifest, out: Path, plt) -> list[Path]:
             ax.set_ylabel("runs")
             ax.legend(fontsize=8)
         fig.suptitle(f"final errors, sweep point {j}")
-        fig.tight_layout()
-        path = out / f"final_errors_p{j:03d}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_save(fig, out / f"final_errors_p{j:03d}.png", plt))
     return paths
 
 
@@ -157,11 +157,7 @@ def paired_figures(rows, manifest, out: Path, plt) -> list[Path]:
         ax.set_ylabel(f"{what} on {b}")
         ax.legend(fontsize=8)
     fig.suptitle(f"paired runs: the same run i on {a} and {b}")
-    fig.tight_layout()
-    path = out / f"paired_{_safe(a)}_{_safe(b)}.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return [path]
+    return [_save(fig, out / f"paired_{_safe(a)}_{_safe(b)}.png", plt)]
 
 
 def v_figures(out_dir: Path, rows, manifest, out: Path, plt) -> list[Path]:
@@ -190,11 +186,7 @@ def v_figures(out_dir: Path, rows, manifest, out: Path, plt) -> list[Path]:
             ax.set_xlabel("t (s)")
             ax.set_ylabel("V(t) = ηᵀQ⁻¹η")
             ax.set_title(f"{ctrl} on {plant} (green: landed)")
-        fig.tight_layout()
-        path = out / f"V_{_safe(ctrl)}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_save(fig, out / f"V_{_safe(ctrl)}.png", plt))
     return paths
 
 
