@@ -66,6 +66,27 @@ class DecayCheck:
         return self.worst_vdot <= 0.0
 
 
+def closed_loop_points(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
+                       scaling: Scaling, mask: np.ndarray, p: ModelParams, tt: np.ndarray,
+                       ss: np.ndarray):
+    """The funnel points η = Q̂(t)^{1/2} s at times ``tt`` and, on the nonlinear model under the
+    law u = ū + K(t)(x − x̄), their scaled error rate η̂̇; with the interval index k of every
+    time, its length Δt (M, 1, 1) and Q̂̇ of the interval (Q̂ linear between nodes).
+
+    Returns
+    -------
+    (pts, eta_dot_h, k, dt, q_dot) : :func:`~guidance.funnel.lipschitz.funnel_points`' result,
+    (M, 13), (M,), (M, 1, 1), (M, 13, 13)
+    """
+    t_nodes = ref.t_nodes
+    pts = funnel_points(ref, Q_hat, Y_hat, scaling, mask, tt, ss)
+    xr, ur = ref.x(tt), ref.u(tt)
+    eta_dot_h = (dynamics(xr + pts.eta, ur + pts.xi, p) - dynamics(xr, ur, p)) / scaling.sx
+    k = np.clip(np.searchsorted(t_nodes, tt, side="right") - 1, 0, len(t_nodes) - 2)
+    dt = np.diff(t_nodes)[k, None, None]
+    return pts, eta_dot_h, k, dt, (Q_hat[k + 1] - Q_hat[k]) / dt
+
+
 def boundary_vdot(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scaling: Scaling,
                   mask: np.ndarray, p: ModelParams, tt: np.ndarray,
                   ss: np.ndarray) -> np.ndarray:
@@ -81,12 +102,7 @@ def boundary_vdot(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, sca
     -------
     (M,) V̇ = dV/dt along the closed loop u = ū + K(t)(x - x̄), 1/s
     """
-    t_nodes = ref.t_nodes
-    pts = funnel_points(ref, Q_hat, Y_hat, scaling, mask, tt, ss)
-    xr, ur = ref.x(tt), ref.u(tt)
-    eta_dot = (dynamics(xr + pts.eta, ur + pts.xi, p) - dynamics(xr, ur, p)) / scaling.sx
-    k = np.clip(np.searchsorted(t_nodes, tt, side="right") - 1, 0, len(t_nodes) - 2)
-    q_dot = (Q_hat[k + 1] - Q_hat[k]) / np.diff(t_nodes)[k, None, None]
+    pts, eta_dot, _, _, q_dot = closed_loop_points(ref, Q_hat, Y_hat, scaling, mask, p, tt, ss)
     g = pts.p_eta_h
     return 2.0 * np.einsum("mi,mi->m", g, eta_dot) - np.einsum("mi,mij,mj->m", g, q_dot, g)
 

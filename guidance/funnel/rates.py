@@ -26,9 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidance.dynamics import dynamics
+from guidance.funnel.decay import closed_loop_points
 from guidance.funnel.lipschitz import (
-    funnel_points,
     interpolate_nodes,
     node_windows,
     sample_times,
@@ -82,12 +81,9 @@ def command_rates(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, sca
     (F, F_dot) : (M, 3) body-frame thrust command, N, and its rate along the closed loop, N/s
     """
     t_nodes = ref.t_nodes
-    pts = funnel_points(ref, Q_hat, Y_hat, scaling, mask, tt, ss)
-    xr, ur = ref.x(tt), ref.u(tt)
-    eta_dot_h = (dynamics(xr + pts.eta, ur + pts.xi, p) - dynamics(xr, ur, p)) / scaling.sx
-    k = np.clip(np.searchsorted(t_nodes, tt, side="right") - 1, 0, len(t_nodes) - 2)
-    dt = np.diff(t_nodes)[k, None, None]
-    q_dot = (Q_hat[k + 1] - Q_hat[k]) / dt
+    pts, eta_dot_h, k, dt, q_dot = closed_loop_points(ref, Q_hat, Y_hat, scaling, mask, p, tt,
+                                                      ss)
+    ur = ref.u(tt)
     y_dot = (Y_hat[k + 1] - Y_hat[k]) / dt
     u_dot = (ref.u_nodes[k + 1] - ref.u_nodes[k]) / dt[:, :, 0]
     Qt = interpolate_nodes(t_nodes, Q_hat, tt)
