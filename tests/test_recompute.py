@@ -18,6 +18,7 @@ from guidance.replan import funnel_cones, replan, tail_guess
 from guidance.scvx import SCvxSettings
 from pdgsim.cli import main
 from pdgsim.controllers.funnel import FunnelController
+from pdgsim.controllers.funnel_mpc import FunnelMPCController
 from pdgsim.controllers.recompute import RecomputeController
 from pdgsim.controllers.recompute_settings import RecomputeSettings
 from pdgsim.files.planfile import save_plan
@@ -179,6 +180,39 @@ def test_delay_compensation_replans_from_the_state_reached_at_the_switch(small_c
         upd = ctrl.update(k * dt, plant.state())
     applied = [e for e in upd.events if not isinstance(e, str) and e[0] == "recompute_applied"]
     assert applied and applied[0][1]["latency_s"] == pytest.approx(lead)
+
+
+def test_delay_compensation_predicts_the_mpc_inner_loop(small_case):
+    """With the funnel-MPC inner loop the predicted start is where that loop flies: an MPC of
+    its own (FunnelMPCController on the plan, re-solving on its schedule) flown on the analytic
+    plant over L̂ from a perturbed start reaches the re-plan's first state, and the funnel law
+    (what the prediction used before) would not."""
+    scenario, plan, _ = small_case
+    lead = 0.3
+    x0 = plan.x[0].copy()
+    x0[4:7] += (0.8, -0.6, 0.5)
+    cfg = dataclasses.replace(SETTINGS, latency="measured", predict=True,
+                              latency_guess_s=lead, inner="mpc")
+    ctrl = RecomputeController(plan, scenario, settings=cfg, clock=FakeClock(0.05))
+    ctrl.update(0.0, x0)
+    new_x0 = ctrl._pending.law.x[0]
+    dt = 1.0 / scenario.sim.sample_rate_hz
+
+    def fly(controller):
+        plant = make_plant("analytic", scenario)
+        plant.reset(x0, 0.0)
+        t = 0.0
+        while t < lead - 1e-9:
+            h = min(dt, lead - t)
+            plant.step(controller.update(t, plant.state()).u, h)
+            t += h
+        return plant.state()
+
+    scale = np.maximum(np.abs(new_x0), 1.0)
+    mpc_x = fly(FunnelMPCController(plan, scenario))
+    np.testing.assert_allclose(new_x0 / scale, mpc_x / scale, atol=1e-4)
+    law_x = fly(FunnelController(plan, scenario))
+    assert np.abs((law_x - mpc_x) / scale).max() > 1e-3
 
 
 def test_zero_latency_flight_lands_and_logs_each_recomputation(small_case):

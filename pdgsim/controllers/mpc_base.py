@@ -37,6 +37,7 @@ solve, ``"hold"`` between solves, ``"fallback"`` while a fallback flies.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from typing import Any
@@ -168,6 +169,14 @@ class MPCController:
         self._sol_t, self._sol_u = other._sol_t, other._sol_u
         self._sol_x, self._sol_h = other._sol_x, other._sol_h
         self._next_solve = -math.inf
+
+    def forecast(self) -> MPCController:
+        """A copy that flies on from here without changing this controller: its own actuator
+        state (limiter), solution and schedule; the QP is shared, since every solve sets all of
+        its data (the ``recompute`` controller's delay compensation flies it ahead)."""
+        other = copy.copy(self)
+        other.limiter = copy.deepcopy(self.limiter)
+        return other
 
     def horizon(self, t: float, x: np.ndarray) -> Horizon:
         """The problem data at time ``t`` from the measured state ``x``."""

@@ -30,9 +30,9 @@ recomputation node reached while the previous result is still pending is skipped
 Delay compensation (``recompute.predict``, default on): a result computed from the state
 measured at t but applied at t + L starts from a state the vehicle has left, and its first
 command is not what the (rate-limited) actuators hold then; the switch is a jump. So the
-re-plan starts from the state predicted at t + L̂ (the analytic model under the funnel law of the
-reference flown, also with the MPC inner loop, and
-the command limiter, sample by sample) and the result applies at t + L̂, or when it is ready if
+re-plan starts from the state predicted at t + L̂ (the analytic model under the controller
+flown: a copy of the funnel-MPC inner loop that re-solves as it will, or the funnel law and the
+command limiter; sample by sample) and the result applies at t + L̂, or when it is ready if
 later. L̂: 0 (``"zero"``), ``latency_s`` (``"fixed"``), 1.2 × the longest of the last three
 measured recomputations (``"measured"``; ``latency_guess_s`` before the first), at most the
 recomputation's period.
@@ -206,17 +206,23 @@ class RecomputeController:
         return min(lead, period)
 
     def _predict(self, t: float, x: np.ndarray, horizon: float) -> np.ndarray:
-        """The state at ``t + horizon`` under the law flown, on the analytic model (3.9):
-        the controller's own samples (law, limiter on a copy of its actuator state, command
-        held over each sample) with RK4 steps of one sample."""
+        """The state at ``t + horizon`` under the controller flown, on the analytic model (3.9):
+        its own samples (the funnel-MPC inner loop flown ahead by a
+        :meth:`~pdgsim.controllers.mpc_base.MPCController.forecast` copy, re-solving as it
+        will; or the funnel law with a copy of the limiter), each command held over its sample,
+        with RK4 steps of one sample."""
         law, p = self._law, self._p
+        mpc = self._mpc.forecast() if self._mpc is not None else None
         limiter = copy.deepcopy(self._limiter)
         xk, tk, t_end = np.array(x, float), float(t), float(t) + horizon
         while tk < t_end - 1e-9:
             h = min(self._period, t_end - tk)
-            b = min(tk + self._period, float(law.t[-1]))
-            u_ff = foh_hold_mean(law.t, law.u, tk, b) if b > tk else None
-            u, _, _ = limiter.apply(law.law.control(tk, xk, u_ff)[0], h)
+            if mpc is not None:
+                u = mpc.update(tk, xk).u
+            else:
+                b = min(tk + self._period, float(law.t[-1]))
+                u_ff = foh_hold_mean(law.t, law.u, tk, b) if b > tk else None
+                u, _, _ = limiter.apply(law.law.control(tk, xk, u_ff)[0], h)
             k1 = dynamics(xk, u, p)
             k2 = dynamics(xk + 0.5 * h * k1, u, p)
             k3 = dynamics(xk + 0.5 * h * k2, u, p)
