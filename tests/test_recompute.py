@@ -213,6 +213,16 @@ def test_delay_compensation_predicts_the_mpc_inner_loop(small_case):
     np.testing.assert_allclose(new_x0 / scale, mpc_x / scale, atol=1e-4)
     law_x = fly(FunnelController(plan, scenario))
     assert np.abs((law_x - mpc_x) / scale).max() > 1e-3
+    # the switch's event reports its jump: the state measured then against the new reference
+    applied = []
+    for k in range(1, round(lead / dt) + 1):
+        upd = ctrl.update(k * dt, law_x)
+        applied += [e for e in upd.events if not isinstance(e, str) and e[0] == "recompute_applied"]
+    assert len(applied) == 1
+    jump = law_x - new_x0
+    assert applied[0][1]["jump_position_m"] == pytest.approx(np.linalg.norm(jump[1:4]), rel=1e-9)
+    assert applied[0][1]["jump_velocity_mps"] == pytest.approx(np.linalg.norm(jump[4:7]),
+                                                               rel=1e-9)
 
 
 def test_zero_latency_flight_lands_and_logs_each_recomputation(small_case):

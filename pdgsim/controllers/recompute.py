@@ -296,10 +296,7 @@ class RecomputeController:
         events: list = []
         cfg = self._cfg
         if self._pending is not None and t >= self._pending.apply_at - 1e-9:
-            self._apply(self._pending.law, t)
-            events.append(("recompute_applied", {
-                "recompute_index": self._pending.info["recompute_index"],
-                "latency_s": self._pending.info["latency_s"], "t_final": self.final_time}))
+            events.append(self._apply(self._pending.law, t, x, self._pending.info))
             self._pending = None
         eps = 1e-9 * max(1.0, abs(t))
         while self._due():
@@ -333,17 +330,21 @@ class RecomputeController:
                 continue
             self._pending = _Pending(apply_at=t + latency, law=new, info=rec)
             if latency <= 0.0:
-                self._apply(new, t)
-                events.append(("recompute_applied", {"recompute_index": rec["recompute_index"],
-                                                     "latency_s": 0.0,
-                                                     "t_final": self.final_time}))
+                events.append(self._apply(new, t, x, rec))
                 self._pending = None
             break
         return info, events
 
-    def _apply(self, law: _Law, t: float) -> None:
+    def _apply(self, law: _Law, t: float, x: np.ndarray, rec: dict[str, Any]) -> tuple:
         """Fly ``law`` from ``t`` on (and, with the MPC inner loop, a funnel-MPC on it that
-        continues from the one flown)."""
+        continues from the one flown); returns its ``recompute_applied`` event, with the jump
+        of the switch: the state ``x`` measured now against the new reference at ``t``
+        (position and velocity norms; what the delay compensation did not foresee)."""
+        jump = np.asarray(x, float) - np.asarray(law.law.reference.x(t), float)
+        event = ("recompute_applied", {
+            "recompute_index": rec["recompute_index"], "latency_s": rec["latency_s"],
+            "t_final": float(law.t[-1]), "jump_position_m": float(np.linalg.norm(jump[1:4])),
+            "jump_velocity_mps": float(np.linalg.norm(jump[4:7]))})
         self._law = law
         self.laws.append((float(t), law.t, law.x, law.Q[:law.solved]))
         self.final_time = float(law.t[-1])
@@ -353,6 +354,7 @@ class RecomputeController:
             mpc = FunnelMPCController(plan, self._sc, self._rate_limits)
             mpc.continue_from(self._mpc)
             self._mpc = mpc
+        return event
 
     def funnel_position_shape(self, t: float) -> np.ndarray:
         """Q_rr(t), the position block of the funnel flown now (the latest applied law's: the
