@@ -10,9 +10,10 @@ from __future__ import annotations
 import dataclasses
 
 from guidance.landing import LandingProblem, landing_problem
+from guidance.reachability import TiltOvershoot, tilt_overshoot
 from guidance.scvx import SCvxResult, SCvxSettings, scvx
 from pdgsim.files.planfile import Plan
-from pdgsim.files.scenario import Scenario, to_toml
+from pdgsim.files.scenario import Scenario, load_scenario, to_toml
 
 
 def scenario_problem(scenario: Scenario) -> LandingProblem:
@@ -175,3 +176,38 @@ def random_initial_condition(family: str, rng) -> list[str]:
             omega[2] = 0.0
         out += [f"initial.euler_deg={euler}", f"initial.omega={[float(w) for w in omega]}"]
     return out
+
+
+def start_certificate(scenario: Scenario, nodes: bool = False) -> TiltOvershoot:
+    """The tilt-overshoot certificate of the scenario's initial state
+    (:func:`guidance.reachability.tilt_overshoot`): ``infeasible`` when no landing from it can
+    respect the tilt limit (3.12) at every t (``nodes=True``: at the planner's N nodes)."""
+    return tilt_overshoot(scenario.initial_state(), scenario.vehicle, scenario.environment,
+                          scenario.constraints, scenario.planner.nodes if nodes else None)
+
+
+#: Most draws :func:`feasible_initial_condition` makes for one state before it gives up.
+MAX_DRAWS = 100
+
+
+def feasible_initial_condition(family: str, rng, scenario_file, extra: list[str] = ()
+                               ) -> tuple[list[str], int]:
+    """A draw of :func:`random_initial_condition` that no certificate proves infeasible.
+
+    Draws from ``rng`` (state i: ``default_rng([seed, i])``), appends ``extra`` (e.g. the
+    gimbal cone), loads ``scenario_file`` with them, and rejects the draw when
+    :func:`start_certificate` proves the continuous-time problem infeasible (the tilt limit
+    (3.12) cannot hold at every t); a rejected draw is replaced by the next draw of the *same*
+    generator, so state i stays a function of (seed, i) alone, and a state no draw of which
+    is rejected is the draw it always was.
+
+    Returns
+    -------
+    (overrides, rejected) : list[str], int
+        The accepted draw's overrides (``extra`` included) and how many draws were rejected.
+    """
+    for rejected in range(MAX_DRAWS):
+        overrides = random_initial_condition(family, rng) + list(extra)
+        if not start_certificate(load_scenario(scenario_file, overrides)).infeasible:
+            return overrides, rejected
+    raise RuntimeError(f"{MAX_DRAWS} draws of {family!r} in a row proved infeasible")

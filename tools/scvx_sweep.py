@@ -2,7 +2,11 @@
 
 State i of a family is ``pdgsim.planning.random_initial_condition(family, default_rng([seed, i]))``
 applied to the family's scenario file (``--gimbal`` sets ``constraints.gimbal_max_deg`` too, e.g.
-the no-RCS family with the 7° and the 83° cone). Every plan SCvx reports converged is checked
+the no-RCS family with the 7° and the 83° cone), **unless a certificate proves that draw
+infeasible**: ``pdgsim.planning.feasible_initial_condition`` then draws again from the same
+generator (state i stays a function of (seed, i); the certificate is the tilt-overshoot bound of
+:mod:`guidance.reachability`, (3.12) at every t). The number of rejected draws is printed.
+``--no-certificate`` plans the raw draws. Every plan SCvx reports converged is checked
 independently before it counts:
 
 * its FOH controls are integrated from x0 through the nonlinear model (3.9) by a fine-step RK4
@@ -35,9 +39,11 @@ from pdgsim.files.scenario import load_scenario
 from pdgsim.planning import (
     FAMILIES,
     FAMILY_SCENARIO,
+    feasible_initial_condition,
     random_initial_condition,
     scenario_problem,
     solve_scenario,
+    start_certificate,
 )
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
@@ -47,12 +53,15 @@ TERMINAL_TOLERANCE = (1.0, 0.2, 1.0)
 
 
 def overrides_of(family: str, seed: int, i: int, gimbal: float | None,
-                 extra: list[str]) -> list[str]:
-    """The ``--set`` overrides of state i (family draw, then the gimbal cone, then ``extra``)."""
-    ov = random_initial_condition(family, np.random.default_rng([seed, i]))
-    if gimbal is not None:
-        ov.append(f"constraints.gimbal_max_deg={float(gimbal)}")
-    return ov + list(extra)
+                 extra: list[str], certify: bool = True) -> tuple[list[str], int]:
+    """The ``--set`` overrides of state i (family draw, then the gimbal cone, then ``extra``)
+    and the number of draws the certificate rejected before it (0 with ``certify=False``)."""
+    rng = np.random.default_rng([seed, i])
+    cone = [f"constraints.gimbal_max_deg={float(gimbal)}"] if gimbal is not None else []
+    if certify:
+        return feasible_initial_condition(family, rng, SCENARIOS / f"{FAMILY_SCENARIO[family]}.toml",
+                                          cone + list(extra))
+    return random_initial_condition(family, rng) + cone + list(extra), 0
 
 
 def check_plan(scenario, trajectory) -> dict:
@@ -89,6 +98,31 @@ def plan_one(scenario_file: Path, overrides: list[str]) -> dict:
     rec.update(chk)
     rec["ok"] = bool(result.converged and chk["lands"] and chk["constraints_ok"])
     return rec
+
+
+def certificate_lines(records: list[dict], scenario_file: Path) -> list[str]:
+    """Soundness check of the certificate on planned states: how many it flags among the states
+    that converged and passed the checks (must be 0) and among the failures, in continuous time
+    and for the N-node problem, and the smallest margin of its tilt bound to the limit."""
+    flags = {(ok, nodes): [] for ok in (True, False) for nodes in (False, True)}
+    margin = {True: np.inf, False: np.inf}
+    for r in records:
+        sc = load_scenario(scenario_file, r["overrides"])
+        for nodes in (False, True):
+            cert = start_certificate(sc, nodes)
+            if cert.infeasible:
+                flags[(r["ok"], nodes)].append(r["index"])
+        peak = cert.peak if np.isfinite(cert.peak) else cert.tilt0
+        if np.isfinite(peak):
+            gap = sc.constraints.tilt_max_deg - np.degrees(peak)
+            margin[r["ok"]] = min(margin[r["ok"]], gap)
+    landed, failed = flags[(True, False)], flags[(False, False)]
+    return [(f"  tilt-overshoot certificate (guidance.reachability): flags {len(landed)}"
+            f" converged states (continuous time; {len(flags[(True, True)])} for the node problem)"
+            f" {landed or ''} and {len(failed)} / {len(flags[(False, True)])}"
+            f" of the {sum(not r['ok'] for r in records)} failures {failed or ''};"
+            f" least margin of its tilt bound to the limit {margin[True]:.2f} deg (converged), "
+            f"{margin[False]:.2f} deg (failures)")]
 
 
 def _percentiles(values) -> str:
@@ -140,6 +174,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="further scenario overrides for every state")
     ap.add_argument("--json", type=Path, default=None, help="write per-state records here")
     ap.add_argument("--progress", type=int, default=0, help="print a line every N states")
+    ap.add_argument("--no-certificate", dest="certify", action="store_false",
+                    help="plan the raw draws (no redraw of certified-infeasible starts)")
     ap.add_argument("--report", type=Path, default=None, metavar="JSON",
                     help="only summarise the records of an earlier --json file (may be partial)")
     args = ap.parse_args(argv)
@@ -149,13 +185,16 @@ def main(argv: list[str] | None = None) -> int:
         records = json.loads(args.report.read_text())
         print(summarise(f"{args.family} ({args.report}, {len(records)} states)", records,
                         scenario_file))
+        print("\n".join(certificate_lines(records, scenario_file)))
         return 0 if all(r["ok"] for r in records) else 1
     records = []
     t_start = time.perf_counter()
+    rejected = 0
     for i in range(args.start, args.start + args.count):
-        rec = plan_one(scenario_file, overrides_of(args.family, args.seed, i, args.gimbal,
-                                                   args.extra))
-        rec["index"] = i
+        ov, nrej = overrides_of(args.family, args.seed, i, args.gimbal, args.extra, args.certify)
+        rejected += nrej
+        rec = plan_one(scenario_file, ov)
+        rec["index"], rec["redraws"] = i, nrej
         records.append(rec)
         if args.progress and len(records) % args.progress == 0:
             nok = sum(r["ok"] for r in records)
@@ -169,6 +208,9 @@ def main(argv: list[str] | None = None) -> int:
              + (f", gimbal {args.gimbal:g} deg" if args.gimbal is not None else "") + ")")
     print(summarise(label, records, scenario_file.relative_to(Path.cwd())
                     if scenario_file.is_relative_to(Path.cwd()) else scenario_file))
+    if args.certify:
+        print(f"  draws proved infeasible by the tilt-overshoot certificate and drawn again: "
+              f"{rejected} (states {[r['index'] for r in records if r['redraws']]})")
     print(f"  wall time {time.perf_counter() - t_start:.0f} s")
     return 0 if all(r["ok"] for r in records) else 1
 
