@@ -34,13 +34,34 @@ class _Block:
 
     def coo(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(rows within the block, columns, values of A = -coef) of the used terms; computed
-        once (a block is not changed after :meth:`ConicProgram.add`, and may be re-used)."""
+        once (a block is not changed after :meth:`ConicProgram.add`, and may be re-used).
+        The structure part (rows, columns, used-term mask) is shared by the blocks of one
+        index array: a caller that re-uses its ``idx`` array object from one program to the
+        next (the SCvx subproblems do) has it computed once."""
         if self._coo is None:
-            m, t = self.idx.shape
-            keep = self.idx >= 0
-            rows = np.broadcast_to(np.arange(m)[:, None], (m, t))[keep]
-            self._coo = (rows, self.idx[keep], -self.coef[keep])
+            rows, cols, keep = _structure(self.idx)
+            self._coo = (rows, cols, -self.coef[keep])
         return self._coo
+
+
+#: Structure of the blocks of one index array, keyed by the array's id (the array itself is
+#: held, so the id cannot be re-used while the entry lives).
+_STRUCTURE: dict[int, tuple] = {}
+_STRUCTURE_MAX = 512
+
+
+def _structure(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, columns, mask) of the used terms (idx >= 0) of a block's index array."""
+    hit = _STRUCTURE.get(id(idx))
+    if hit is not None and hit[0] is idx:
+        return hit[1]
+    m, t = idx.shape
+    keep = idx >= 0
+    out = (np.broadcast_to(np.arange(m)[:, None], (m, t))[keep], idx[keep], keep)
+    if len(_STRUCTURE) >= _STRUCTURE_MAX:
+        _STRUCTURE.clear()
+    _STRUCTURE[id(idx)] = (idx, out)
+    return out
 
 
 @dataclass
@@ -129,6 +150,20 @@ class ConicProgram:
             row0 += m
         return (pd, q, np.concatenate(rows), np.concatenate(cols), np.concatenate(vals),
                 np.concatenate(b), tuple(layout))
+
+    def values(self):
+        """The numbers of :meth:`triplets` without the structure: P diagonal, q, values of A
+        (in the order of the triplets' COO entries) and b."""
+        n = self.n
+        pd = np.zeros(n)
+        for idx, w in self.p_diag:
+            np.add.at(pd, idx, 2.0 * w)
+        q = np.zeros(n)
+        for idx, c in self.q_terms:
+            np.add.at(q, idx, c)
+        blocks = self.blocks
+        return (pd, q, np.concatenate([blk.coo()[2] for blk in blocks]),
+                np.concatenate([blk.const for blk in blocks]))
 
     def standard_form(self):
         """Clarabel data ``(P, q, A, b, cones)``; P diagonal CSC (upper triangular), A CSC."""
@@ -224,14 +259,26 @@ class ClarabelSession:
         self._pattern: _CscPattern | None = None
         self._layout = None
         self._loose = False
+        self._signature: list = []
 
     def solve(self, program: ConicProgram, loose: bool = False) -> ConicSolution:
         """Solve ``program``; with ``loose_settings`` (if given) when ``loose`` is True."""
         t0 = time.perf_counter()
         loose = loose and self.loose_settings is not None
-        pd, q, rows, cols, vals, b, layout = program.triplets()
-        reuse = (self._solver is not None and layout == self._layout and self._n == program.n
-                 and self._pattern.same(rows, cols))
+        # the same structure for certain when every block has the index array object of the
+        # last program's block (and the same cone and layout): only the values are gathered
+        signature = [(blk.idx, blk.cone, blk.dim) for blk in program.blocks]
+        if (self._solver is not None and self._n == program.n
+                and len(signature) == len(self._signature)
+                and all(a[0] is b[0] and a[1:] == b[1:]
+                        for a, b in zip(signature, self._signature))):
+            pd, q, vals, b = program.values()
+            reuse = True
+        else:
+            pd, q, rows, cols, vals, b, layout = program.triplets()
+            reuse = (self._solver is not None and layout == self._layout
+                     and self._n == program.n and self._pattern.same(rows, cols))
+        self._signature = signature
         if reuse:
             # lists: the Python → Rust conversion of a list is about twice as fast as of an array
             data = self._pattern.data(vals).tolist()

@@ -28,7 +28,7 @@ F, TAU = slice(0, 3), slice(3, 6)
 _EPS = 1e-9
 
 
-_I1, _I2 = [1, 2, 0], [2, 0, 1]
+_I1, _I2 = np.array([1, 2, 0]), np.array([2, 0, 1])
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -51,7 +51,7 @@ def _matvec(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _norm(a: np.ndarray) -> np.ndarray:
-    return np.sqrt(np.sum(a * a, axis=-1))
+    return np.sqrt((a * a).sum(axis=-1))
 
 
 def _dmatvec(d: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -240,6 +240,16 @@ class LandingProblem:
             else:
                 program.blocks.extend(blocks)
 
+        def fixed(name, idx) -> np.ndarray:
+            """The index array of a reference-dependent block, kept from the first build for
+            this variable layout (the same object each time: the Clarabel session then knows
+            the structure is unchanged without comparing it)."""
+            held = cache.get((key, name))
+            if held is None or held.shape != np.shape(idx) or not np.array_equal(held, idx):
+                held = np.asarray(idx, dtype=np.int64)
+                cache[(key, name)] = held
+            return held
+
         def boundary_mass_approach() -> None:
             # boundary conditions (4.1): x(0) = x0; x(1) = xf except the (free) mass
             x0h, xfh = sc.x_hat(self.x0), sc.x_hat(np.nan_to_num(self.xf))
@@ -267,7 +277,8 @@ class LandingProblem:
             i1, a1, b1 = x_rows(inner, _PHI, gphi)
             i2, a2, b2 = x_rows(inner, _THETA, gth)
             const = val - gphi * phi - gth * th - math.cos(math.radians(c.tilt_max_deg)) + b1 + b2
-            program.add(NONNEG, np.stack([i1, i2], 1), np.stack([a1, a2], 1), const)
+            program.add(NONNEG, fixed("tilt idx", np.stack([i1, i2], 1)), np.stack([a1, a2], 1),
+                        const)
 
         def speed_rate_thrust() -> None:
             # (3.13) speed and angular rate
@@ -294,7 +305,7 @@ class LandingProblem:
         parts = [u_rows(every, j, dirs[:, j]) for j in range(3)]
         program.add(
             NONNEG,
-            np.stack([p[0] for p in parts], 1),
+            fixed("thrust min idx", np.stack([p[0] for p in parts], 1)),
             np.stack([p[1] for p in parts], 1),
             sum(p[2] for p in parts) - c.thrust_min,
         )
@@ -341,7 +352,7 @@ class LandingProblem:
                     rows_const.append(ba + bb)
                 program.add(
                     SOC,
-                    np.stack(rows_idx, 1).reshape(-1, 2),
+                    fixed(("gimbal rate idx", kk is k0), np.stack(rows_idx, 1).reshape(-1, 2)),
                     np.stack(rows_coef, 1).reshape(-1, 2),
                     np.stack(rows_const, 1).reshape(-1),
                     dim=3,

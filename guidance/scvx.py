@@ -413,17 +413,7 @@ def add_dynamics(program: ConicProgram, var: Variables, disc: Discretization, sc
         - sc.px
     ) / sc.Px
     rows = K * nx
-    idx = np.concatenate(
-        [
-            var.x[1:].reshape(rows, 1),
-            np.repeat(var.x[:-1], nx, axis=0),
-            np.repeat(var.u[:-1], nx, axis=0),
-            np.repeat(var.u[1:], nx, axis=0),
-            np.full((rows, 1), var.s),
-        ]
-        + ([] if var.nu is None else [var.nu.reshape(rows, 1)]),
-        axis=1,
-    )
+    idx = _dynamics_index(var, nx, pattern)
     coef = np.concatenate(
         [
             -np.ones((rows, 1)),
@@ -435,20 +425,60 @@ def add_dynamics(program: ConicProgram, var: Variables, disc: Discretization, sc
         + ([] if var.nu is None else [np.ones((rows, 1))]),
         axis=1,
     )
+    program.add(ZERO, idx, coef, r_hat.reshape(rows))
+
+
+#: Index arrays of the dynamics rows per variable layout and pattern (:func:`_dynamics_index`).
+_DYNAMICS_INDEX: dict[tuple, np.ndarray] = {}
+
+
+def _dynamics_index(var: Variables, nx: int, pattern: np.ndarray | None) -> np.ndarray:
+    """Variable index of every term of the dynamics rows of :func:`add_dynamics` (-1: a term
+    ``pattern`` leaves out). It depends only on the layout of the variables and the pattern, so
+    it is built once per layout; the same array object every time also lets the Clarabel session
+    recognise the unchanged structure (:class:`guidance.conic.ClarabelSession`)."""
+    key = (var.x.shape, int(var.x.flat[0]), var.u.shape, int(var.u.flat[0]), int(var.s),
+           None if var.nu is None else int(var.nu.flat[0]),
+           None if pattern is None else pattern.tobytes())
+    idx = _DYNAMICS_INDEX.get(key)
+    if idx is not None:
+        return idx
+    K, rows, nu = var.x.shape[0] - 1, (var.x.shape[0] - 1) * nx, var.u.shape[1]
+    idx = np.concatenate(
+        [
+            var.x[1:].reshape(rows, 1),
+            np.repeat(var.x[:-1], nx, axis=0),
+            np.repeat(var.u[:-1], nx, axis=0),
+            np.repeat(var.u[1:], nx, axis=0),
+            np.full((rows, 1), var.s),
+        ]
+        + ([] if var.nu is None else [var.nu.reshape(rows, 1)]),
+        axis=1,
+    )
     if pattern is not None:
         keep = np.ones((nx, idx.shape[1]), dtype=bool)
         keep[:, 1 : 1 + nx + 2 * nu] = pattern
         idx = np.where(np.tile(keep, (K, 1)), idx, -1)
-    program.add(ZERO, idx, coef, r_hat.reshape(rows))
+    idx = np.ascontiguousarray(idx, dtype=np.int64)
+    idx.flags.writeable = False
+    if len(_DYNAMICS_INDEX) > 64:
+        _DYNAMICS_INDEX.clear()
+    _DYNAMICS_INDEX[key] = idx
+    return idx
 
 
 def _add_virtual_control_penalty(program: ConicProgram, var: Variables, weight: float) -> np.ndarray:
     """w_ν Σ_k ||ν̂_k||_1, eq. (3.31), through an epigraph t ≥ |ν̂|."""
     t = program.variable(*var.nu.shape)
     n = t.size
-    ti, vi = t.reshape(n, 1), var.nu.reshape(n, 1)
-    program.add(NONNEG, np.hstack([ti, vi]), np.array([[1.0, -1.0]]), np.zeros(n))
-    program.add(NONNEG, np.hstack([ti, vi]), np.array([[1.0, 1.0]]), np.zeros(n))
+    key = ("epigraph", int(t.flat[0]), int(var.nu.flat[0]), n)
+    idx = _DYNAMICS_INDEX.get(key)
+    if idx is None:
+        idx = np.hstack([t.reshape(n, 1), var.nu.reshape(n, 1)]).astype(np.int64)
+        idx.flags.writeable = False
+        _DYNAMICS_INDEX[key] = idx
+    program.add(NONNEG, idx, np.array([[1.0, -1.0]]), np.zeros(n))
+    program.add(NONNEG, idx, np.array([[1.0, 1.0]]), np.zeros(n))
     program.add_linear(t, weight)
     return t
 
