@@ -4,7 +4,8 @@ Repeated solves of the thesis case; warm-started re-plans of the thesis case fro
 its reference (node i = 5, 10, 15, 20 in turn: the N - i node problem of
 ``guidance.landing.tail_problem``, warm-started with the reference's tail, what recomputation
 needs); then random initial conditions of the scenario families
-(``pdgsim.planning.random_initial_condition``, seeded ``default_rng([seed, i])``; the full
+(``pdgsim.planning.feasible_initial_condition``, seeded ``default_rng([seed, i])``, as the
+sweep draws them; the full
 convergence sweep is ``tools/scvx_sweep.py``). Timing is the
 whole SCvx — scenario loaded → plan in memory — interpreter start excluded. Every plan is also
 checked: fine-step RK4 of its FOH controls through the nonlinear model from x0 (terminal
@@ -29,7 +30,7 @@ from pdgsim.files.scenario import load_scenario
 from pdgsim.planning import (
     FAMILIES,
     FAMILY_SCENARIO,
-    random_initial_condition,
+    feasible_initial_condition,
     scenario_problem,
     scvx_settings,
     solve_scenario,
@@ -113,8 +114,10 @@ def main() -> None:
         times, iters, ok, worst = [], [], 0, [0.0, 0.0, 0.0]
         bad = []
         for i in range(args.random):
-            overrides = random_initial_condition(family, np.random.default_rng([args.seed, i]))
-            sc = load_scenario(SCENARIOS / f"{FAMILY_SCENARIO[family]}.toml", overrides)
+            file = SCENARIOS / f"{FAMILY_SCENARIO[family]}.toml"
+            overrides, _ = feasible_initial_condition(  # the sweep's draw (no certified-
+                family, np.random.default_rng([args.seed, i]), file)  # infeasible starts)
+            sc = load_scenario(file, overrides)
             t0 = time.perf_counter()
             plan, result = solve_scenario(sc)
             times.append(time.perf_counter() - t0)
