@@ -55,11 +55,13 @@ trapezoidal rule, which under-estimates the integral of a concave function, so t
 is ≤ the true L at the grid points, and (L concave) above ζ_max between two grid points where the
 computed L is.
 
-What it shows on the sweep families (``tools/scvx_sweep.py``): with the full gimbal torque
-available at t = 0, the thesis vehicle stops a 0.2 rad/s rotation in well under a second (a few
-degrees of overshoot), so within tilt draws ≤ 30° against a 45° limit the certificate proves no
-start infeasible; docs/planner.md gives the margins. It is a necessary condition of feasibility,
-not a sufficient one.
+What it shows on the sweep families (``tools/scvx_sweep.py --report``, docs/planner.md): on the
+3000 planned states it flags none of the landed ones (sound) and none of the 35 failures. With
+the full gimbal torque available at t = 0 the thesis vehicle stops a 0.2 rad/s rotation within
+2.8° of overshoot (the no-RCS vehicle within 3.5°), and the families tilt ≤ 30° against limits
+of 45° and 70°: the largest bound reached is 31.9°. It is a necessary condition of feasibility,
+not a sufficient one; what the failures run into is the speed limit (3.13) over several seconds,
+which this bound does not see.
 """
 
 from __future__ import annotations
