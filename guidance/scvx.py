@@ -99,7 +99,10 @@ Speed (``tools/bench_planner.py``):
   default accuracy;
 * one Clarabel solver per structure (with / without ν), updated in place
   (``DefaultSolver.update``, data passed as lists) from the second iteration on; the problem may
-  build the rows that do not depend on the reference once (the landing problem does);
+  build the rows that do not depend on the reference once (the landing problem does), and the
+  index arrays of the rows that do (the dynamics rows here, the linearised constraints there):
+  the session then recognises the unchanged structure by those array objects and only gathers
+  the new values;
 * the structurally zero terms of [A_k, B⁻_k, B⁺_k] are left out of the dynamics rows
   (:func:`dynamics_pattern`, ``sparse_dynamics``): 20 % fewer dynamics terms, ~10 % less
   interior-point time, the same constraints.
