@@ -124,19 +124,23 @@ class ConicProgram:
         idx = np.ravel(np.asarray(idx, dtype=np.int64))
         self.q_terms.append((idx, np.broadcast_to(np.asarray(coef, float), idx.shape)))
 
+    def _cost(self) -> tuple[np.ndarray, np.ndarray]:
+        """P diagonal (n,) and q (n,) of the cost terms added."""
+        pd = np.zeros(self.n)
+        for idx, w in self.p_diag:
+            np.add.at(pd, idx, 2.0 * w)
+        q = np.zeros(self.n)
+        for idx, c in self.q_terms:
+            np.add.at(q, idx, c)
+        return pd, q
+
     def triplets(self):
         """Raw data: P diagonal (n,), q (n,), A as COO (rows, cols, vals), b, cone layout.
 
         The cone layout is a tuple of (cone, rows, dim) per block; it and (rows, cols) depend
         only on the structure of the program, not on its coefficients.
         """
-        n = self.n
-        pd = np.zeros(n)
-        for idx, w in self.p_diag:
-            np.add.at(pd, idx, 2.0 * w)
-        q = np.zeros(n)
-        for idx, c in self.q_terms:
-            np.add.at(q, idx, c)
+        pd, q = self._cost()
         rows, cols, vals, b, layout = [], [], [], [], []
         row0 = 0
         for blk in self.blocks:
@@ -154,13 +158,7 @@ class ConicProgram:
     def values(self):
         """The numbers of :meth:`triplets` without the structure: P diagonal, q, values of A
         (in the order of the triplets' COO entries) and b."""
-        n = self.n
-        pd = np.zeros(n)
-        for idx, w in self.p_diag:
-            np.add.at(pd, idx, 2.0 * w)
-        q = np.zeros(n)
-        for idx, c in self.q_terms:
-            np.add.at(q, idx, c)
+        pd, q = self._cost()
         blocks = self.blocks
         return (pd, q, np.concatenate([blk.coo()[2] for blk in blocks]),
                 np.concatenate([blk.const for blk in blocks]))
