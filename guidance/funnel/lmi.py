@@ -144,6 +144,35 @@ class SDPSolution:
     solver: str
 
 
+def node_clique_pattern(nvar: int, groups: list[np.ndarray]) -> sp.csc_matrix:
+    """The zero quadratic cost P (upper triangle) with every group of variables a dense clique.
+
+    Every entry is an explicit zero (the objective stays linear); only its sparsity pattern
+    counts: Clarabel orders its KKT matrix with approximate minimum degree (AMD) on the pattern
+    of [P A^T; A -H]. Without the hint AMD eliminates many Q̂, Ŷ entries before the cone rows
+    (an Ŷ entry appears in fewer rows than a 13x13 LMI row has entries), merging the dense
+    blocks of different cones into large fronts. With each node's (Q̂_i, Ŷ_i) a clique, which
+    its input cone [Q̂_i Ŷ_iᵀ; Ŷ_i R̂_i] makes it in the factor anyway, AMD eliminates the
+    cone rows first and then the nodes in turn (the block-tridiagonal structure over nodes).
+
+    Parameters
+    ----------
+    nvar : number of variables
+    groups : variable indices of each clique
+    """
+    rows, cols = [], []
+    for g in groups:
+        g = np.asarray(g, int)
+        r, c = np.meshgrid(g, g, indexing="ij")
+        upper = r <= c
+        rows.append(r[upper])
+        cols.append(c[upper])
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    P = sp.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(nvar, nvar))
+    P.data[:] = 0.0  # explicit zeros: the pattern without a cost
+    return P
+
+
 class _Builder:
     """Collects (row, col, val) triplets and constants of conic blocks."""
 
@@ -194,6 +223,8 @@ class FunnelSDP:
     disturbance : (13, n_w) scaled disturbance input F_w for the robust condition (3.86), or None
     lambda_w : λ_w of (3.86)
     margin : strictness margin ε of every LMI
+    invariance_margin : margin of the invariance LMIs alone (⪯ -ε_inv I; default ε), e.g. a
+        larger one so that a solve at a looser tolerance still passes the certificate
     speed_bound : (N, 3, 3) scaled bounds Ŝ_i of the velocity block, Q̂_vv,i ⪯ Ŝ_i (the speed
         limit, :func:`guidance.funnel.feasible.speed_bounds`), or None
     """
@@ -201,7 +232,8 @@ class FunnelSDP:
     def __init__(self, t, A, B, R_max, mult: Multipliers | None, alpha: float,
                  objective: str = "original", w_q0: float = 1.0, w_q: float = 15.0,
                  disturbance: np.ndarray | None = None, lambda_w: float = 0.01,
-                 margin: float = 1e-6, speed_bound: np.ndarray | None = None):
+                 margin: float = 1e-6, speed_bound: np.ndarray | None = None,
+                 invariance_margin: float | None = None):
         t = np.asarray(t, float)
         self.t = t
         self.N = N = len(t)
@@ -209,6 +241,7 @@ class FunnelSDP:
         self.m_u = mu = B.shape[-1]
         self.objective = objective
         self.margin = margin
+        inv_margin = margin if invariance_margin is None else invariance_margin
         #: relative margin δ = 1000 ε of the (often active) bounds Q ⪯ (1 - δ) Q_bound, Q_vv ⪯
         #: (1 - δ) S and Σ s ≤ (1 - δ) τ: keeps their certificate clear of solver residuals
         self.bound_scale = 1.0 - 1000.0 * margin
@@ -309,7 +342,7 @@ class FunnelSDP:
         self.lmi_rows = []  # (start row, kind, interval) for the certificate
         for kind in ("node_i", "node_k", "cross"):
             factor = 2.0 if kind == "cross" else 1.0
-            const = sv(-(factor * full(tl=c_w, br=np.zeros((r, r)))) - margin * eye_s)
+            const = sv(-(factor * full(tl=c_w, br=np.zeros((r, r)))) - inv_margin * eye_s)
             starts = np.array([bs.block(T, const) for _ in range(J)])
             R = starts[:, None, None] + rows_T[None, None, :]  # (J, 1, T)
             if kind == "node_i":
@@ -429,6 +462,10 @@ class FunnelSDP:
         self.b0 = np.concatenate(bs.b)
         self.q = np.zeros(self.nvar)
         self.q[self.t_idx] = -w_q0
+        # ordering hint: node i's Q̂_i, Ŷ_i and the multipliers of interval i as one clique
+        self.P = node_clique_pattern(self.nvar, [
+            np.r_[self.q_idx[i], self.y_idx[i], self.nu_idx[i], self.tau_idx[i], self.s_idx[i]]
+            if i < J else np.r_[self.q_idx[i], self.y_idx[i]] for i in range(N)])
         if self.lam_idx is not None:
             self.q[self.lam_idx] = w_q
         cones = [clarabel.PSDTriangleConeT(s)] * (3 * J)
@@ -475,16 +512,17 @@ class FunnelSDP:
                                        "tol_min": 1e-7})
         self.clarabel_attempts = ((default, sequential, regularised) if not with_channels
                                   else (equilibrated, default, sequential, regularised))
-        #: a quick solve for real-time use (the recomputation's (3.89)): no iterative
-        #: refinement of the KKT solves. Profiled on the N1 = 4, γ = 0 SDPs of a recomputed
-        #: flight, Clarabel's interior-point iterations are all of the time (data, conic
-        #: assembly and certificate < 0.03 s): 15-18 iterations of about 50 ms, each factorising
-        #: and solving a KKT system of 3400 rows with the dense 91×91 ... 351×351 blocks of the
-        #: PSD cones. Without refinement an iteration costs about 30 % less and the points pass
-        #: the certificate; at tolerance 1e-5 or 1e-6 (3 fewer iterations) they miss it by
-        #: 1e-5 to 3e-3 on the invariance LMIs, so the tolerance stays. The caller re-solves
+        #: a quick solve for real-time use (the recomputation's (3.89)): tolerance 1e-5, no
+        #: iterative refinement of the KKT solves. Profiled on the N1 = 4, γ = 0 SDPs of a
+        #: recomputed flight, Clarabel's interior-point iterations are all of the time (data,
+        #: conic assembly and certificate < 0.03 s). Without refinement an iteration costs about
+        #: 30 % less. At tolerance 1e-5 it takes 13-14 iterations instead of 16-19, but with
+        #: the invariance LMIs at margin ε = 1e-6 the points miss the certificate by 1e-5 to
+        #: 5e-3 (node LMIs); posed with ``invariance_margin`` = 1e-5 (what
+        #: :func:`guidance.funnel.short_horizon.short_horizon_funnel` does) they pass it
+        #: (14 / 14 SDPs of two recomputed flights, worst margin +4.5e-6). The caller re-solves
         #: with :attr:`clarabel_attempts` when a quick point misses the certificate.
-        self.quick_attempts = (("quick", {"static_regularization_constant": 1e-7,
+        self.quick_attempts = (("quick", {"static_regularization_constant": 1e-7, "tol": 1e-5,
                                           "iterative_refinement_enable": False}), default)
 
     # ------------------------------------------------------------------ data for one solve
@@ -528,7 +566,7 @@ class FunnelSDP:
             No usable solution.
         """
         A, b = self.data(gamma, q_bound)
-        P = sp.csc_matrix((self.nvar, self.nvar))
+        P = self.P
         t0 = time.perf_counter()
         if solver == "clarabel":
             sol, status = None, ""
@@ -546,6 +584,7 @@ class FunnelSDP:
                 # one thread: measured on the N = 30 thesis SDP (2 cores), 55 s with 1 thread
                 # against 82 s with 2 and about 80 s with Clarabel's automatic choice
                 st.max_threads = self.max_threads
+                st.input_sparse_dropzeros = False  # keep the ordering hint self.P
                 st.static_regularization_constant = opts["static_regularization_constant"]
                 if "equilibrate_max_iter" in opts:
                     st.equilibrate_max_iter = opts["equilibrate_max_iter"]

@@ -59,6 +59,9 @@ class ShortHorizonSettings:
     quick : solve first with :attr:`guidance.funnel.lmi.FunnelSDP.quick_attempts` (tolerance
         1e-5, no iterative refinement: the real-time setting); the full-accuracy attempts only
         when its point misses the certificate
+    invariance_margin : margin ε_inv of the invariance LMIs (⪯ -ε_inv I, scaled units), 10× the
+        funnel's ``lmi_margin``: a slightly stronger condition than (3.86) whose quick point
+        (tolerance 1e-5) passes the certificate (entry 0.01 % smaller in log det)
     """
 
     w_q: float = 15.0
@@ -69,6 +72,7 @@ class ShortHorizonSettings:
     multipliers: str = "channels"
     tol: float = 1e-7
     quick: bool = True
+    invariance_margin: float = 1e-5
 
 
 @dataclass(frozen=True)
@@ -164,7 +168,8 @@ def short_horizon_funnel(
     tb = time.perf_counter()
     sdp = FunnelSDP(t, fp.Ah, fp.Bh, fp.Rh, mult, funnel.alpha, objective="balanced",
                     w_q0=1.0, w_q=settings.w_q, disturbance=dist, lambda_w=settings.lambda_w,
-                    margin=funnel.lmi_margin, speed_bound=fp.v_bound)
+                    margin=funnel.lmi_margin, speed_bound=fp.v_bound,
+                    invariance_margin=max(settings.invariance_margin, funnel.lmi_margin))
     build_time = time.perf_counter() - tb
     sdp_time = check_time = 0.0
     solves = 0

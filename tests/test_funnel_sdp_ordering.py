@@ -1,0 +1,95 @@
+"""The KKT ordering hint of the funnel SDP (guidance.funnel.lmi.node_clique_pattern).
+
+The hint is an explicitly zero quadratic cost P whose pattern joins each node's variables: it
+must leave the problem unchanged (same optimum as with no P at all) and it must steer the
+approximate-minimum-degree ordering to a smaller factor of the KKT pattern, checked here with a
+second AMD implementation (qdldl's, through cvxpy's dependency) on a KKT pattern assembled
+independently of Clarabel: [P + I, Aᵀ; A, -H] with one dense block H per PSD cone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from guidance.funnel.certificate import lmi_matrices
+from guidance.funnel.lmi import FunnelSDP, node_clique_pattern
+
+_rng = np.random.default_rng(3)
+# sparse like the vehicle's Jacobians (a quarter of A's entries, B on half the state rows)
+LTV_A = -np.eye(13) + 0.2 * _rng.standard_normal((4, 13, 13)) * (_rng.random((1, 13, 13)) < 0.3)
+LTV_B = _rng.standard_normal((4, 13, 6)) * (_rng.random((1, 13, 1)) < 0.5)
+
+
+def _sdp(invariance_margin=None) -> tuple[FunnelSDP, np.ndarray]:
+    """A γ = 0 balanced SDP on 4 nodes of a stable random LTV system (the (3.89) shape)."""
+    n, m, N = 13, 6, 4
+    A, B = LTV_A, LTV_B
+    R = np.repeat(np.eye(m)[None], N, 0)
+    t = 0.6 * np.arange(N)
+    sdp = FunnelSDP(t, A, B, R, None, 0.1, objective="balanced", w_q=15.0,
+                    disturbance=0.01 * np.eye(n), invariance_margin=invariance_margin)
+    return sdp, np.repeat(np.eye(n)[None], N, 0)
+
+
+def test_pattern_is_upper_triangular_zeros_joining_each_group():
+    P = node_clique_pattern(6, [np.array([0, 2, 3]), np.array([4, 5])])
+    assert np.all(P.data == 0.0)
+    coo = P.tocoo()
+    assert np.all(coo.row <= coo.col)
+    assert set(zip(coo.row.tolist(), coo.col.tolist())) == {
+        (0, 0), (0, 2), (0, 3), (2, 2), (2, 3), (3, 3), (4, 4), (4, 5), (5, 5)}
+
+
+def test_hint_leaves_the_optimum_unchanged():
+    sdp, qb = _sdp()
+    assert sdp.P.nnz > 0 and not np.any(sdp.P.data)
+    gamma = np.zeros((sdp.N, 1))
+    hinted = sdp.solve(gamma, qb)
+    sdp.P = sp.csc_matrix((sdp.nvar, sdp.nvar))  # no hint: the plain linear objective
+    plain = sdp.solve(gamma, qb)
+    assert hinted.status == plain.status == "Solved"
+    assert hinted.objective == pytest.approx(plain.objective, rel=1e-6, abs=1e-6)
+    np.testing.assert_allclose(hinted.Q, plain.Q, atol=1e-4 * np.abs(plain.Q).max())
+
+
+def test_hint_shrinks_the_amd_factor_of_the_kkt_pattern():
+    qdldl = pytest.importorskip("qdldl")
+    sdp, qb = _sdp()
+    A, _ = sdp.data(np.zeros((sdp.N, 1)), qb)
+    rng = np.random.default_rng(0)
+    blocks = []
+    for size in sdp.psd_sizes:
+        e = size * (size + 1) // 2
+        M = rng.standard_normal((e, e))
+        blocks.append(sp.csc_matrix(M @ M.T + e * np.eye(e)))
+    blocks.append(sp.eye(sdp.m - sum(b.shape[0] for b in blocks)))
+    H = sp.block_diag(blocks)
+
+    def factor_nnz(P) -> int:
+        P_full = (P + P.T).tocsc()
+        K = sp.bmat([[P_full + sp.eye(sdp.nvar), A.T], [A, -H]]).tocsc()
+        L, _, _ = qdldl.Solver(K).factors()
+        return L.nnz
+
+    # the hint's pattern with unit values (qdldl drops explicit zeros): the same pattern AMD sees
+    P_pattern = sdp.P.copy()
+    P_pattern.data[:] = 1e-12
+    plain, hinted = factor_nnz(sp.csc_matrix((sdp.nvar, sdp.nvar))), factor_nnz(P_pattern)
+    assert hinted < 0.7 * plain, (hinted, plain)
+
+
+def test_larger_invariance_margin_is_imposed_and_stronger():
+    """ε_inv > ε (the quick (3.89)): every invariance LMI at margin ε_inv, a smaller optimum."""
+    gamma = np.zeros((4, 1))
+    base, qb = _sdp()
+    strong, _ = _sdp(invariance_margin=1e-3)
+    b_sol, s_sol = base.solve(gamma, qb), strong.solve(gamma, qb)
+    assert s_sol.objective >= b_sol.objective - 1e-9  # minimisation over a smaller set
+    R = np.repeat(np.eye(6)[None], 4, 0)
+    mats = lmi_matrices(strong.t, s_sol, gamma, LTV_A, LTV_B, R, qb, None, 0.1,
+                        disturbance=0.01 * np.eye(13), lambda_w=0.01)
+    inv = [S for name, S in mats.items() if name.startswith(("node", "cross"))]
+    assert len(inv) == 9
+    assert min(np.linalg.eigvalsh(0.5 * (S + S.T))[0] for S in inv) > 0.99e-3
