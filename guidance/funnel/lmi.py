@@ -34,6 +34,11 @@ Every LMI is imposed with margin ε (⪯ -ε I, ⪰ ε I) so that a solution pas
 eigenvalue check despite solver residuals. The conic data are built once per reference; γ enters
 only as a row scaling of the G blocks (γ̄) and of the cone rows ρ τ, and the bound Q̂_bound only
 in the constants, so a new γ-iteration costs a sparse update, not a rebuild.
+
+The quadratic cost P is zero, but passed with an explicit-zero sparsity pattern that joins each
+node's (Q̂_i, Ŷ_i) and its interval's multipliers (:func:`node_clique_pattern`): an ordering hint
+for the minimum-degree ordering of Clarabel's KKT matrix (the cone blocks first, then the nodes
+in turn), which cuts the factorisation work about 3x (N1 = 4) to 5x (N = 30).
 """
 
 from __future__ import annotations
