@@ -30,7 +30,7 @@ import numpy as np
 
 from guidance.funnel.certificate import check_certificate, lmi_matrices
 from guidance.funnel.lipschitz import estimate_gamma
-from guidance.funnel.lmi import FunnelInfeasible, FunnelSDP, FunnelSolveFailed
+from guidance.funnel.lmi import FunnelInfeasible, FunnelSDP, FunnelSolveFailed, SolverCache
 from guidance.funnel.multipliers import make_multipliers
 from guidance.funnel.settings import FunnelSettings
 from guidance.funnel.synthesis import (
@@ -117,7 +117,7 @@ def short_horizon_funnel(
     environment: Environment, constraints: Constraints, funnel: FunnelSettings,
     disturbance_bounds: np.ndarray | None, region_Q: np.ndarray, region_Y: np.ndarray,
     settings: ShortHorizonSettings = ShortHorizonSettings(), *, terminal: bool = False,
-    rng: np.random.Generator | None = None,
+    rng: np.random.Generator | None = None, solver_cache: SolverCache | None = None,
 ) -> ShortFunnel:
     """Solve eq. (3.89) on the stretch (t, x_ref, u_ref) of a reference (thesis Algorithm 2).
 
@@ -133,6 +133,9 @@ def short_horizon_funnel(
     settings : ShortHorizonSettings
     terminal : the stretch ends at the goal (its last node gets the terminal set X_f)
     rng : generator of the γ samples (default ``default_rng(0)``)
+    solver_cache : Clarabel solvers kept between recomputations
+        (:class:`guidance.funnel.lmi.SolverCache`: the stretch's SDP has the same structure at
+        every recomputation, so the next one skips Clarabel's setup), or None
 
     Returns
     -------
@@ -174,7 +177,7 @@ def short_horizon_funnel(
     sdp_time = check_time = 0.0
     solves = 0
     for attempts in ((sdp.quick_attempts,) if settings.quick else ()) + (None,):
-        sol = sdp.solve(gamma, fp.Qmax_h, tol=settings.tol, attempts=attempts)
+        sol = sdp.solve(gamma, fp.Qmax_h, tol=settings.tol, attempts=attempts, cache=solver_cache)
         sdp_time += sol.solve_time_s
         solves += 1
         tc = time.perf_counter()

@@ -67,7 +67,7 @@ import numpy as np
 from guidance.control.funnel_feedback import FunnelLaw, funnel_law
 from guidance.dynamics import dynamics
 from guidance.funnel.feasible import InfeasibleReference
-from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed
+from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed, SolverCache
 from guidance.funnel.settings import FunnelSettings
 from guidance.funnel.short_horizon import ShortHorizonSettings, short_horizon_funnel
 from guidance.landing import landing_problem
@@ -173,6 +173,8 @@ class RecomputeController:
         self._short = ShortHorizonSettings(
             w_q=self._cfg.w_q, lambda_w=self._cfg.lambda_w,
             gamma_samples=self._cfg.gamma_samples, multipliers=self._cfg.multipliers)
+        #: Clarabel solvers reused from one (3.89) to the next (same structure: no new setup)
+        self._solver_cache = SolverCache()
         self._limiter = CommandLimiter(scenario, rate_limits)
         self._rate_limits = rate_limits
         #: the funnel-MPC inner loop (``recompute.inner = "mpc"``) on the reference flown
@@ -277,7 +279,8 @@ class RecomputeController:
             sf = short_horizon_funnel(
                 t_new[:m], traj.x[:m], traj.u[:m], sc.vehicle, sc.environment, sc.constraints,
                 self._funnel, self._dist, region_Q, region_Y, self._short, terminal=terminal,
-                rng=np.random.default_rng([sc.seed, 7_000 + self._count]))
+                rng=np.random.default_rng([sc.seed, 7_000 + self._count]),
+                solver_cache=self._solver_cache)
         except (FunnelInfeasible, FunnelSolveFailed, InfeasibleReference) as exc:
             info["reason"] = f"funnel (3.89): {exc}"
             return None, info

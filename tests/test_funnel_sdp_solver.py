@@ -1,4 +1,5 @@
-"""The KKT ordering hint of the funnel SDP (guidance.funnel.lmi.node_clique_pattern).
+"""How the funnel SDP is handed to Clarabel: the KKT ordering hint
+(guidance.funnel.lmi.node_clique_pattern), the invariance margin, the solver cache.
 
 The hint is an explicitly zero quadratic cost P whose pattern joins each node's variables: it
 must leave the problem unchanged (same optimum as with no P at all) and it must steer the
@@ -14,7 +15,7 @@ import pytest
 import scipy.sparse as sp
 
 from guidance.funnel.certificate import lmi_matrices
-from guidance.funnel.lmi import FunnelSDP, node_clique_pattern
+from guidance.funnel.lmi import FunnelSDP, SolverCache, node_clique_pattern
 
 _rng = np.random.default_rng(3)
 # sparse like the vehicle's Jacobians (a quarter of A's entries, B on half the state rows)
@@ -22,10 +23,11 @@ LTV_A = -np.eye(13) + 0.2 * _rng.standard_normal((4, 13, 13)) * (_rng.random((1,
 LTV_B = _rng.standard_normal((4, 13, 6)) * (_rng.random((1, 13, 1)) < 0.5)
 
 
-def _sdp(invariance_margin=None) -> tuple[FunnelSDP, np.ndarray]:
-    """A γ = 0 balanced SDP on 4 nodes of a stable random LTV system (the (3.89) shape)."""
-    n, m, N = 13, 6, 4
-    A, B = LTV_A, LTV_B
+def _sdp(invariance_margin=None, A=None, N=4) -> tuple[FunnelSDP, np.ndarray]:
+    """A γ = 0 balanced SDP on N nodes of a stable random LTV system (the (3.89) shape)."""
+    n, m = 13, 6
+    A = (LTV_A if A is None else A)[:N]
+    B = LTV_B[:N]
     R = np.repeat(np.eye(m)[None], N, 0)
     t = 0.6 * np.arange(N)
     sdp = FunnelSDP(t, A, B, R, None, 0.1, objective="balanced", w_q=15.0,
@@ -93,3 +95,23 @@ def test_larger_invariance_margin_is_imposed_and_stronger():
     inv = [S for name, S in mats.items() if name.startswith(("node", "cross"))]
     assert len(inv) == 9
     assert min(np.linalg.eigvalsh(0.5 * (S + S.T))[0] for S in inv) > 0.99e-3
+
+
+def test_solver_cache_updates_a_solver_of_the_same_structure_and_matches_a_fresh_solve():
+    gamma = np.zeros((4, 1))
+    cache = SolverCache()
+    first, qb = _sdp()
+    first.solve(gamma, qb, cache=cache)
+    # the next stretch: other Jacobian values on the same sparsity pattern (the recomputation)
+    A2 = np.where(LTV_A != 0.0, LTV_A * 1.1, 0.0)
+    second, _ = _sdp(A=A2)
+    updated = second.solve(gamma, qb, cache=cache)
+    assert (cache.setups, cache.updates) == (1, 1)
+    fresh = second.solve(gamma, qb)  # no cache: a new Clarabel setup
+    assert updated.status == fresh.status == "Solved"
+    assert updated.objective == pytest.approx(fresh.objective, rel=1e-6, abs=1e-6)
+    assert abs(updated.objective - first.solve(gamma, qb).objective) > 1e-3  # a new problem
+    # another structure (3 nodes): a new solver, not an update
+    third, qb3 = _sdp(N=3)
+    third.solve(np.zeros((3, 1)), qb3, cache=cache)
+    assert (cache.setups, cache.updates) == (2, 1)
