@@ -61,7 +61,7 @@ class ShortHorizonSettings:
         when its point misses the certificate
     invariance_margin : margin ε_inv of the invariance LMIs (⪯ -ε_inv I, scaled units), 10× the
         funnel's ``lmi_margin``: a slightly stronger condition than (3.86) whose quick point
-        (tolerance 1e-5) passes the certificate (entry 0.01 % smaller in log det)
+        (tolerance 1e-5) passes the certificate (objective +0.001: ~0.01 % per entry axis)
     """
 
     w_q: float = 15.0
