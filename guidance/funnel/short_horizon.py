@@ -30,7 +30,7 @@ import numpy as np
 
 from guidance.funnel.certificate import check_certificate, lmi_matrices
 from guidance.funnel.lipschitz import estimate_gamma
-from guidance.funnel.lmi import FunnelInfeasible, FunnelSDP, FunnelSolveFailed
+from guidance.funnel.lmi import FunnelInfeasible, FunnelSDP, FunnelSolveFailed, SolverCache
 from guidance.funnel.multipliers import make_multipliers
 from guidance.funnel.settings import FunnelSettings
 from guidance.funnel.synthesis import (
@@ -59,6 +59,9 @@ class ShortHorizonSettings:
     quick : solve first with :attr:`guidance.funnel.lmi.FunnelSDP.quick_attempts` (tolerance
         1e-5, no iterative refinement: the real-time setting); the full-accuracy attempts only
         when its point misses the certificate
+    invariance_margin : margin ε_inv of the invariance LMIs (⪯ -ε_inv I, scaled units), 10× the
+        funnel's ``lmi_margin``: a slightly stronger condition than (3.86) whose quick point
+        (tolerance 1e-5) passes the certificate (objective +0.001: ~0.01 % per entry axis)
     """
 
     w_q: float = 15.0
@@ -69,6 +72,7 @@ class ShortHorizonSettings:
     multipliers: str = "channels"
     tol: float = 1e-7
     quick: bool = True
+    invariance_margin: float = 1e-5
 
 
 @dataclass(frozen=True)
@@ -113,7 +117,7 @@ def short_horizon_funnel(
     environment: Environment, constraints: Constraints, funnel: FunnelSettings,
     disturbance_bounds: np.ndarray | None, region_Q: np.ndarray, region_Y: np.ndarray,
     settings: ShortHorizonSettings = ShortHorizonSettings(), *, terminal: bool = False,
-    rng: np.random.Generator | None = None,
+    rng: np.random.Generator | None = None, solver_cache: SolverCache | None = None,
 ) -> ShortFunnel:
     """Solve eq. (3.89) on the stretch (t, x_ref, u_ref) of a reference (thesis Algorithm 2).
 
@@ -129,6 +133,9 @@ def short_horizon_funnel(
     settings : ShortHorizonSettings
     terminal : the stretch ends at the goal (its last node gets the terminal set X_f)
     rng : generator of the γ samples (default ``default_rng(0)``)
+    solver_cache : Clarabel solvers kept between recomputations
+        (:class:`guidance.funnel.lmi.SolverCache`: the stretch's SDP has the same structure at
+        every recomputation, so the next one skips Clarabel's setup), or None
 
     Returns
     -------
@@ -164,12 +171,13 @@ def short_horizon_funnel(
     tb = time.perf_counter()
     sdp = FunnelSDP(t, fp.Ah, fp.Bh, fp.Rh, mult, funnel.alpha, objective="balanced",
                     w_q0=1.0, w_q=settings.w_q, disturbance=dist, lambda_w=settings.lambda_w,
-                    margin=funnel.lmi_margin, speed_bound=fp.v_bound)
+                    margin=funnel.lmi_margin, speed_bound=fp.v_bound,
+                    invariance_margin=max(settings.invariance_margin, funnel.lmi_margin))
     build_time = time.perf_counter() - tb
     sdp_time = check_time = 0.0
     solves = 0
     for attempts in ((sdp.quick_attempts,) if settings.quick else ()) + (None,):
-        sol = sdp.solve(gamma, fp.Qmax_h, tol=settings.tol, attempts=attempts)
+        sol = sdp.solve(gamma, fp.Qmax_h, tol=settings.tol, attempts=attempts, cache=solver_cache)
         sdp_time += sol.solve_time_s
         solves += 1
         tc = time.perf_counter()
