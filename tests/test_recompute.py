@@ -277,6 +277,7 @@ def test_mpc_inner_loop_flies_each_new_reference_with_one_actuator_state(small_c
     ("recompute.lambda_w=0.0", "recompute.lambda_w"),
     ("recompute.bogus=1", "recompute.bogus"),
     ('recompute.multipliers="all"', "recompute.multipliers"),
+    ("recompute.max_iterations=0", "recompute.max_iterations"),
 ])
 def test_bad_recompute_input_exits_2(small_case, tmp_path, capsys, override, key):
     _, plan, _ = small_case

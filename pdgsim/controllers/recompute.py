@@ -57,6 +57,7 @@ Actuator limits as the ``funnel`` controller: saturation always, the (3.17) rate
 from __future__ import annotations
 
 import copy
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -157,7 +158,8 @@ class RecomputeController:
         self._sc = scenario
         self._cfg = settings or scenario.extra.get("recompute") or RecomputeSettings()
         self._funnel: FunnelSettings = scenario.extra.get("funnel") or FunnelSettings()
-        self._scvx = scvx or scvx_settings(scenario)
+        self._scvx = scvx or dataclasses.replace(scvx_settings(scenario),
+                                                 max_iterations=self._cfg.max_iterations)
         self._clock = clock or time.perf_counter
         self._p = model_params(scenario.vehicle, scenario.environment)
         self._plan_Q, self._plan_Y = np.asarray(plan.Q, float), np.asarray(plan.Y, float)

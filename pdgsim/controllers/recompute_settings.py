@@ -39,8 +39,14 @@ class RecomputeSettings:
     latency : ``"zero"`` (the thesis: results apply at once), ``"measured"`` (default: after the
         measured wall time, in simulated time) or ``"fixed"`` (after ``latency_s``)
     latency_s : latency of ``"fixed"``, s
-    predict : delay compensation: re-plan from the state predicted (analytic model, the law
-        flown, the command limiter) at the time the result will apply, t + L̂, and apply it then
+    max_iterations : SCvx iteration cap of a re-plan (``planner.max_iterations`` stays the
+        plan's). Measured over 480 recomputations of three campaigns (thesis entry, eq. (4.5)):
+        every re-plan that converged did so in 2-4 iterations, and 106 of the 113 that failed ran
+        to the planner's 60, up to 1.07 s of wall time (once past the recomputation's period);
+        15 keeps every converged one and cuts what a failure costs (and the latency L̂ it leaves
+        for the next prediction) about 4x
+    predict : delay compensation: re-plan from the state predicted (analytic model, the
+        controller flown) at the time the result will apply, t + L̂, and apply it then
         (or when it is ready, if later); L̂ = ``latency_s`` (``"fixed"``), 0 (``"zero"``), or
         for ``"measured"`` 1.2 × the longest of the last three recomputations
         (``latency_guess_s`` before the first)
@@ -65,6 +71,7 @@ class RecomputeSettings:
     disturbance_scale: float = 0.1
     multipliers: str = "none"
     gamma_samples: int = 100
+    max_iterations: int = 15
     latency: str = "measured"
     latency_s: float = 0.0
     predict: bool = True
@@ -83,6 +90,7 @@ RECOMPUTE_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "recompute.lambda_w": (0.0, None, True),
     "recompute.disturbance_scale": (0.0, None, False),
     "recompute.gamma_samples": (1, 1_000_000, False),
+    "recompute.max_iterations": (1, 10000, False),
     "recompute.latency_s": (0.0, 3600.0, False),
     "recompute.latency_guess_s": (0.0, 3600.0, False),
 }
