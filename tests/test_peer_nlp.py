@@ -16,11 +16,11 @@ import pytest
 
 ca = pytest.importorskip("casadi")
 
-from guidance.dynamics import dynamics  # noqa: E402
-from guidance.integrate import rk4_foh  # noqa: E402
-from guidance.landing import constraint_violations, landing_problem  # noqa: E402
-from guidance.params import Constraints, Environment, Vehicle, model_params  # noqa: E402
-from guidance.scvx import Trajectory  # noqa: E402
+from guidance.dynamics import dynamics
+from guidance.integrate import rk4_foh
+from guidance.landing import constraint_violations, landing_problem
+from guidance.params import Constraints, Environment, Vehicle, model_params
+from guidance.scvx import Trajectory
 
 ROOT = Path(__file__).resolve().parent.parent
 
