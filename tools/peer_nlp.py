@@ -201,8 +201,8 @@ def path_constraints(X, U, s, c, r_scale: float = 1.0) -> list[tuple[str, object
     if c.approach_angle_max_deg is not None and c.approach_angle_max_deg < 90.0 - 1e-9:
         tg2 = math.tan(math.radians(c.approach_angle_max_deg)) ** 2
         r = X[1:4, inner]
-        out.append(("approach (3.11)",
-                    (r[0, :] ** 2 + r[1, :] ** 2 - tg2 * r[2, :] ** 2) / r_scale ** 2, -np.inf, 0.0))
+        cone = (r[0, :] ** 2 + r[1, :] ** 2 - tg2 * r[2, :] ** 2) / r_scale ** 2
+        out.append(("approach (3.11)", cone, -np.inf, 0.0))
     if c.tilt_max_deg is not None:
         out.append(("tilt (3.12)", ca.cos(X[7, inner]) * ca.cos(X[8, inner]),
                     math.cos(math.radians(c.tilt_max_deg)), np.inf))
