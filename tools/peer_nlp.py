@@ -230,9 +230,18 @@ def path_constraints(X, U, s, c, r_scale: float = 1.0) -> list[tuple[str, object
     return out
 
 
+def roll_rate_conserved(problem: LandingProblem) -> bool:
+    """ω̇_z ≡ 0 in (3.8): no RCS (τ = 0), J_x = J_y, and r_T, r_cp on the body z axis (then
+    (r × F)_z = 0 and (ω × Jω)_z = (J_y - J_x) ω_x ω_y = 0): the no-RCS vehicle."""
+    p = problem.params
+    return (problem.planned_constraints.torque_max <= 0.0 and p.J[0] == p.J[1]
+            and not np.any(p.r_T[:2]) and not np.any(p.r_cp[:2]))
+
+
 def solve_peer(problem: LandingProblem, guess: Trajectory, *, margins: bool = True,
                substeps: int | None = None, max_iter: int = 3000, tol: float = 1e-8,
-               max_cpu_s: float = 300.0, jit: bool = False, verbose: bool = False) -> PeerResult:
+               max_cpu_s: float = 300.0, jit: bool = False, verbose: bool = False,
+               ipopt: dict | None = None) -> PeerResult:
     """Solve the landing problem as one NLP by IPOPT (module docstring), from ``guess``.
 
     Parameters
@@ -249,6 +258,9 @@ def solve_peer(problem: LandingProblem, guess: Trajectory, *, margins: bool = Tr
     max_iter, tol, max_cpu_s : IPOPT's iteration limit, tolerance and CPU-time limit.
     jit : bool
         Compile the interval integration to C (:func:`interval_function`).
+    ipopt : dict, optional
+        Further IPOPT options (e.g. ``{"mu_init": 1e-8}`` to start on the guess, not on the
+        central path).
     """
     n, sc, p = problem.nodes, problem.scaling, problem.params
     c = problem.planned_constraints if margins else problem.constraints
@@ -283,6 +295,10 @@ def solve_peer(problem: LandingProblem, guess: Trajectory, *, margins: bool = Tr
     x0h, xfh = sc.x_hat(problem.x0), sc.x_hat(np.nan_to_num(problem.xf))
     lbx[:, 0] = ubx[:, 0] = x0h
     lbx[1:, -1] = ubx[1:, -1] = xfh[1:]
+    if roll_rate_conserved(problem) and problem.x0[12] == problem.xf[12]:
+        # ω_z(t_f) = ω_z(0) follows from the dynamics: imposing it as well would make the
+        # equality constraints linearly dependent (no LICQ; IPOPT then wanders)
+        lbx[12, -1], ubx[12, -1] = -np.inf, np.inf
     lbx[0, 1:] = (problem.vehicle.dry_mass - sc.px[0]) / sc.Px[0]
     if c.omega_max_deg is not None:
         w = math.radians(c.omega_max_deg) / sc.Px[10:13]
@@ -291,9 +307,10 @@ def solve_peer(problem: LandingProblem, guess: Trajectory, *, margins: bool = Tr
     if c.approach_angle_max_deg is not None:
         lbx[3, inner] = 0.0  # r_z ≥ 0: the cone's upper nappe (implied by (3.11) as written)
     if c.tilt_max_deg is not None:
-        # |φ|, |θ| ≤ θ_max: implied by (3.12) at the interior nodes; keeps IPOPT off the
-        # Euler singularity between iterates
-        a = math.radians(c.tilt_max_deg) / sc.Px[7:9]
+        # |φ|, |θ| ≤ θ_max + 5° (< 90°): implied by (3.12) at the interior nodes and never
+        # active with it (a bound at θ_max would be, with a parallel gradient: no LICQ); keeps
+        # IPOPT off the Euler singularity between iterates
+        a = math.radians(min(c.tilt_max_deg + 5.0, 89.0)) / sc.Px[7:9]
         lbx[7:9, inner] = np.maximum(lbx[7:9, inner], -a[:, None])
         ubx[7:9, inner] = np.minimum(ubx[7:9, inner], a[:, None])
     lbu = np.full((6, n), -np.inf)
@@ -312,7 +329,7 @@ def solve_peer(problem: LandingProblem, guess: Trajectory, *, margins: bool = Tr
     opts = {"expand": not jit, "print_time": False,
             "ipopt": {"max_iter": max_iter, "tol": tol, "max_cpu_time": max_cpu_s,
                       "print_level": 5 if verbose else 0, "sb": "yes",
-                      "mu_strategy": "adaptive"}}
+                      "mu_strategy": "adaptive", **(ipopt or {})}}
     solver = ca.nlpsol("peer", "ipopt", nlp, opts)
     t0 = time.perf_counter()
     sol = solver(x0=z0, lbx=lbz, ubx=ubz, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
