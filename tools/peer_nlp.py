@@ -377,7 +377,8 @@ def _scenario(path: Path, overrides: list[str]):
 
 
 def study_state(scenario, label: str, *, guesses: tuple[str, ...], warm_scvx: bool,
-                margins: bool, stop_on_success: bool, jit: bool = False) -> dict:
+                margins: bool, stop_on_success: bool, jit: bool = False,
+                max_iter: int = 3000) -> dict:
     """SCvx, then IPOPT from each guess, then (optionally) SCvx warm-started from IPOPT."""
     from pdgsim.planning import scenario_problem, scvx_settings
 
@@ -395,7 +396,7 @@ def study_state(scenario, label: str, *, guesses: tuple[str, ...], warm_scvx: bo
                "slow": lambda: straight_line(problem, 1.5)}
     best = None
     for name in guesses:
-        res = solve_peer(problem, options[name](), margins=margins, jit=jit)
+        res = solve_peer(problem, options[name](), margins=margins, jit=jit, max_iter=max_iter)
         chk = check(problem, res.trajectory)
         run = {"guess": name, "status": res.status, "success": res.success,
                "iterations": res.iterations, "time_s": res.time_s,
@@ -448,6 +449,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warm-scvx", action="store_true", help="SCvx warm-started from IPOPT")
     ap.add_argument("--no-margins", dest="margins", action="store_false",
                     help="the true limits instead of the planner's (margins)")
+    ap.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit")
     ap.add_argument("--jit", action="store_true", help="compile the integration to C (gcc)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
@@ -472,7 +474,8 @@ def main(argv: list[str] | None = None) -> int:
     for label, path, ov in cases:
         rec = study_state(_scenario(path, ov), label, guesses=tuple(args.guesses),
                           warm_scvx=args.warm_scvx, margins=args.margins,
-                          stop_on_success=not args.all_guesses, jit=args.jit)
+                          stop_on_success=not args.all_guesses, jit=args.jit,
+                          max_iter=args.max_iter)
         rec["overrides"] = ov
         records.append(rec)
         if args.json is not None:
