@@ -49,18 +49,34 @@ def scvx_settings(scenario: Scenario) -> SCvxSettings:
 def solve_scenario(scenario: Scenario) -> tuple[Plan, SCvxResult]:
     """Run SCvx on a scenario; the plan and the full SCvx outcome (status, history).
 
-    When SCvx does not converge and ``planner.fallback_iterations`` > 0, the landing is planned
-    once more from the first guess with the ratio test alone (``adaptation = "ratio"``, the
-    trust-region rule of Mao, Szmuk and Açıkmeşe whose convergence argument is the method's;
-    slower, no fast path) for that many iterations. The result then reports both runs:
-    iterations and times added, histories concatenated, the status of the second run and
-    ``fallback = True``. A plan that converges the first time is never touched.
+    When SCvx does not converge, two fallbacks are tried in turn until one converges:
+
+    1. ``planner.fallback_iterations`` > 0: the landing is planned once more from the first
+       guess with the ratio test alone (``adaptation = "ratio"``, the trust-region rule of Mao,
+       Szmuk and Açıkmeşe whose convergence argument is the method's; slower, no fast path) for
+       that many iterations;
+    2. ``planner.fallback_time_factor`` > 0: with the scenario's SCvx settings from the
+       straight-line guess of that factor × the guessed flight time (the guess knows only the
+       vertical descent; a large divert needs longer).
+
+    The result then reports every run: iterations and times added, histories concatenated, the
+    status of the last run and ``fallback = True``. A plan that converges the first time is
+    never touched, nor one the first fallback lands.
     """
     problem, cfg = scenario_problem(scenario), scvx_settings(scenario)
     result = scvx(problem, cfg)
-    if not result.converged and scenario.planner.fallback_iterations > 0:
-        retry = scvx(problem, dataclasses.replace(
-            cfg, adaptation="ratio", max_iterations=scenario.planner.fallback_iterations))
+    p = scenario.planner
+    retries = []
+    if p.fallback_iterations > 0:
+        retries.append((problem, dataclasses.replace(
+            cfg, adaptation="ratio", max_iterations=p.fallback_iterations)))
+    if p.fallback_time_factor > 0:
+        retries.append((dataclasses.replace(
+            problem, tf_guess=p.fallback_time_factor * problem.tf_guess), cfg))
+    for retry_problem, retry_cfg in retries:
+        if result.converged:
+            break
+        retry = scvx(retry_problem, retry_cfg)
         timing = {k: result.timing.get(k, 0.0) + retry.timing.get(k, 0.0)
                   for k in set(result.timing) | set(retry.timing)}
         best = retry if retry.converged else result

@@ -228,7 +228,8 @@ STATE_42 = [
 def test_ratio_test_fallback_plans_a_landing_the_default_rules_miss():
     """State 42: the fast path and the strict phase end at the iteration limit; planned again
     with the ratio test alone (``planner.fallback_iterations``) it converges to a landing."""
-    without = _scenario(STATE_42 + ["planner.fallback_iterations=0"])
+    without = _scenario(STATE_42 + ["planner.fallback_iterations=0",
+                                    "planner.fallback_time_factor=0"])
     _, first = solve_scenario(without)
     assert not first.converged
     scenario = _scenario(STATE_42)
@@ -236,6 +237,36 @@ def test_ratio_test_fallback_plans_a_landing_the_default_rules_miss():
     assert result.converged and result.fallback
     assert result.iterations > first.iterations
     problem = scenario_problem(scenario)
+    assert _terminal_miss(scenario, result) < 1.0
+    viol = constraint_violations(problem, result.trajectory)
+    tol = constraint_tolerances(problem)
+    assert all(viol[k] <= tol[k] for k in viol), viol
+
+
+#: ``divert_no_rcs_wide`` state 32 of the sweep (seed 0), 7° cone: 136 m/s towards the pad,
+#: tilted 26° and rotating at 0.28 rad/s. The guess's 10.1 s flight time (vertical descent only)
+#: is far too short for the divert; the peer solver (tools/peer_nlp.py) lands it in ~15-22 s.
+STATE_32 = [
+    "initial.position=[-218.07130545447467, 270.8226392247403, 500.0]",
+    "initial.velocity=[84.94160896513144, -105.48893937233377, -98.28406796095864]",
+    "initial.euler_deg=[-25.68300039243424, -5.3199391511272776, 0.0]",
+    "initial.omega=[-0.1980794375734922, -0.1941763578709856, 0.0]",
+    "constraints.gimbal_max_deg=7.0",
+]
+
+
+def test_longer_time_guess_fallback_plans_a_divert_the_first_guess_misses():
+    """State 32: from the first guess neither the default rules nor the ratio test converge;
+    from the straight line of twice the guessed flight time (``planner.fallback_time_factor``)
+    SCvx plans a landing that lands (RK4) and keeps Table 4.2, longer than the first guess."""
+    without = _scenario(STATE_32 + ["planner.fallback_time_factor=0"])
+    _, first = solve_scenario(without)
+    assert not first.converged
+    scenario = _scenario(STATE_32)
+    problem = scenario_problem(scenario)
+    _, result = solve_scenario(scenario)
+    assert result.converged and result.fallback, result.status
+    assert result.trajectory.s > 1.3 * problem.tf_guess
     assert _terminal_miss(scenario, result) < 1.0
     viol = constraint_violations(problem, result.trajectory)
     tol = constraint_tolerances(problem)

@@ -142,7 +142,7 @@ def summarise(label: str, records: list[dict], scenario_file: Path) -> str:
         lines.append("  time ms     " + _percentiles([1e3 * r["time_s"] for r in records]))
         nfb = sum(r.get("fallback", False) for r in records)
         if nfb:
-            lines.append(f"  ratio-test fallback (planner.fallback_iterations) used on {nfb}, "
+            lines.append(f"  fallbacks (planner.fallback_iterations, fallback_time_factor) used on {nfb}, "
                          f"converged on {sum(r['ok'] for r in records if r.get('fallback'))}")
         lines.append("  rejected steps per plan  "
                      + _percentiles([r["rejected"] for r in records]))

@@ -136,6 +136,7 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "planner.substeps": (1, 1000, False),
     "planner.substep_max_s": (0.0, None, False),
     "planner.fallback_iterations": (0, 100000, False),
+    "planner.fallback_time_factor": (0.0, 100.0, False),
     "planner.speed_margin": (0.0, MARGIN_MAX, False),
     "planner.throttle_rate_margin": (0.0, MARGIN_MAX, False),
     "planner.gimbal_rate_margin": (0.0, MARGIN_MAX, False),
