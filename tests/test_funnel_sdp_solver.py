@@ -4,7 +4,7 @@
 The hint is an explicitly zero quadratic cost P whose pattern joins each node's variables: it
 must leave the problem unchanged (same optimum as with no P at all) and it must steer the
 approximate-minimum-degree ordering to a smaller factor of the KKT pattern, checked here with a
-second AMD implementation (qdldl's, through cvxpy's dependency) on a KKT pattern assembled
+second AMD implementation (qdldl's, a declared test dependency) on a KKT pattern assembled
 independently of Clarabel: [P + I, Aᵀ; A, -H] with one dense block H per PSD cone.
 """
 
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import qdldl
 import scipy.sparse as sp
 
 from guidance.funnel.certificate import lmi_matrices
@@ -57,7 +58,6 @@ def test_hint_leaves_the_optimum_unchanged():
 
 
 def test_hint_shrinks_the_amd_factor_of_the_kkt_pattern():
-    qdldl = pytest.importorskip("qdldl")
     sdp, qb = _sdp()
     A, _ = sdp.data(np.zeros((sdp.N, 1)), qb)
     rng = np.random.default_rng(0)

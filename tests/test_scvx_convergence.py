@@ -168,6 +168,15 @@ def _terminal_miss(scenario, result) -> float:
     return float(np.linalg.norm(xe[1:4] - problem.xf[1:4]))
 
 
+def _assert_lands_within_constraints(scenario, problem, result) -> None:
+    """Independent check of a plan: RK4 of its FOH controls ends within 1 m of the target, and
+    the exact Table 4.2 constraints hold at its nodes."""
+    assert _terminal_miss(scenario, result) < 1.0
+    viol = constraint_violations(problem, result.trajectory)
+    tol = constraint_tolerances(problem)
+    assert all(viol[k] <= tol[k] for k in viol), viol
+
+
 def test_long_intervals_get_more_rk4_steps():
     """With 2 RK4 steps per 1.08 s interval (``substep_max_s = 0``: the former fixed count) the
     plan converges but misses the target by more than 1 m when flown by a fine RK4; with the
@@ -208,10 +217,7 @@ def test_watchdog_hands_over_at_a_reference_whose_subproblem_needs_no_virtual_co
     assert any(h.strict for h in result.history)
     # (it ends with the ratio test rejecting every step at the largest trust-region weight from
     # a dynamically consistent reference, item 5 of the scvx docstring; checked independently:)
-    assert _terminal_miss(scenario, result) < 1.0
-    viol = constraint_violations(problem, result.trajectory)
-    tol = constraint_tolerances(problem)
-    assert all(viol[k] <= tol[k] for k in viol), viol
+    _assert_lands_within_constraints(scenario, problem, result)
 
 
 #: ``divert_no_rcs_wide`` state 42 of the sweep (seed 0), 7° cone.
@@ -237,10 +243,7 @@ def test_ratio_test_fallback_plans_a_landing_the_default_rules_miss():
     assert result.converged and result.fallback
     assert result.iterations > first.iterations
     problem = scenario_problem(scenario)
-    assert _terminal_miss(scenario, result) < 1.0
-    viol = constraint_violations(problem, result.trajectory)
-    tol = constraint_tolerances(problem)
-    assert all(viol[k] <= tol[k] for k in viol), viol
+    _assert_lands_within_constraints(scenario, problem, result)
 
 
 #: ``divert_no_rcs_wide`` state 32 of the sweep (seed 0), 7° cone: 136 m/s towards the pad,
@@ -267,7 +270,4 @@ def test_longer_time_guess_fallback_plans_a_divert_the_first_guess_misses():
     _, result = solve_scenario(scenario)
     assert result.converged and result.fallback, result.status
     assert result.trajectory.s > 1.3 * problem.tf_guess
-    assert _terminal_miss(scenario, result) < 1.0
-    viol = constraint_violations(problem, result.trajectory)
-    tol = constraint_tolerances(problem)
-    assert all(viol[k] <= tol[k] for k in viol), viol
+    _assert_lands_within_constraints(scenario, problem, result)
