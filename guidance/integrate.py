@@ -13,6 +13,17 @@ from guidance.foh import foh
 from guidance.params import ModelParams
 
 
+def rk4_step(x: np.ndarray, u: np.ndarray, h: float, p: ModelParams,
+             w: np.ndarray | None = None) -> np.ndarray:
+    """One classical RK4 step of length ``h`` of eq. (3.9) with the control ``u`` (and the
+    disturbance ``w``, eq. (4.5)) held over the step."""
+    k1 = dynamics(x, u, p, w)
+    k2 = dynamics(x + 0.5 * h * k1, u, p, w)
+    k3 = dynamics(x + 0.5 * h * k2, u, p, w)
+    k4 = dynamics(x + h * k3, u, p, w)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
 def rk4_foh(
     x0: np.ndarray, t_nodes: np.ndarray, u_nodes: np.ndarray, p: ModelParams, substeps: int = 20
 ) -> np.ndarray:

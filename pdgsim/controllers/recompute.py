@@ -66,11 +66,11 @@ from typing import Any
 import numpy as np
 
 from guidance.control.funnel_feedback import FunnelLaw, funnel_law
-from guidance.dynamics import dynamics
 from guidance.funnel.feasible import InfeasibleReference
 from guidance.funnel.lmi import FunnelInfeasible, FunnelSolveFailed, SolverCache
 from guidance.funnel.settings import FunnelSettings
 from guidance.funnel.short_horizon import ShortHorizonSettings, short_horizon_funnel
+from guidance.integrate import rk4_step
 from guidance.landing import landing_problem
 from guidance.params import model_params
 from guidance.replan import funnel_cones, replan, resampled_guess
@@ -227,11 +227,7 @@ class RecomputeController:
                 b = min(tk + self._period, float(law.t[-1]))
                 u_ff = foh_hold_mean(law.t, law.u, tk, b) if b > tk else None
                 u, _, _ = limiter.apply(law.law.control(tk, xk, u_ff)[0], h)
-            k1 = dynamics(xk, u, p)
-            k2 = dynamics(xk + 0.5 * h * k1, u, p)
-            k3 = dynamics(xk + 0.5 * h * k2, u, p)
-            k4 = dynamics(xk + h * k3, u, p)
-            xk = xk + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            xk = rk4_step(xk, u, h, p)
             tk += h
         return xk
 

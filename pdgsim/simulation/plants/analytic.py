@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from guidance.dynamics import dynamics
+from guidance.integrate import rk4_step
 from guidance.params import model_params
 from pdgsim.files.scenario import Scenario
 from pdgsim.simulation.disturbance import DisturbanceSchedule
@@ -91,11 +91,7 @@ class AnalyticPlant:
         h = (b - a) / n
         p, x = self._p, self._x
         for i in range(n):
-            k1 = dynamics(x, u, p, w)
-            k2 = dynamics(x + 0.5 * h * k1, u, p, w)
-            k3 = dynamics(x + 0.5 * h * k2, u, p, w)
-            k4 = dynamics(x + h * k3, u, p, w)
-            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            x = rk4_step(x, u, h, p, w)
             if not np.all(np.isfinite(x)) or x[0] <= 0.0:
                 self._diverged = True
                 self._t = a + (i + 1) * h
