@@ -102,3 +102,28 @@ def test_linear_only_funnel_is_left_where_the_check_finds_vdot_positive(small_ca
         assert fl.V[0] == pytest.approx(1.0, abs=1e-6)
     assert any(fl.left for fl in flights)
     assert max(fl.V.max() for fl in flights) > 1.01
+
+
+def test_funnel_points_in_chunks_are_the_points_of_one_batch(small_case, monkeypatch):
+    """``funnel_points`` evaluates its samples in chunks on threads (``POINT_CHUNK``): every
+    point is the one a single batch gives, bit for bit, and V = |s|² on each."""
+    from guidance.funnel import lipschitz
+    from guidance.funnel.synthesis import funnel_problem
+    from pdgsim.funnelplan import funnel_settings
+
+    scenario, plan, _ = small_case
+    fp = funnel_problem(plan.t, plan.x, plan.u, scenario.vehicle, scenario.environment,
+                        scenario.constraints, funnel_settings(scenario))
+    sc, mask = fp.scaling, fp.mask
+    Qh, Yh = sc.q_to_scaled(plan.Q), sc.y_to_scaled(plan.Y)[:, mask]
+    rng = np.random.default_rng(5)
+    tt = rng.uniform(plan.t[0], plan.t[-1], 1000)
+    ss = lipschitz.unit_ball_samples(rng, 1000, 13)
+    monkeypatch.setattr(lipschitz, "POINT_CHUNK", 10_000)
+    whole = lipschitz.funnel_points(fp.ref, Qh, Yh, sc, mask, tt, ss)
+    monkeypatch.setattr(lipschitz, "POINT_CHUNK", 64)
+    chunked = lipschitz.funnel_points(fp.ref, Qh, Yh, sc, mask, tt, ss)
+    for f in ("eta", "xi", "eta_h", "xi_h", "p_eta_h"):
+        assert np.array_equal(getattr(whole, f), getattr(chunked, f)), f
+    V = np.einsum("mi,mi->m", chunked.eta_h, chunked.p_eta_h)
+    np.testing.assert_allclose(V, np.einsum("mi,mi->m", ss, ss), rtol=1e-9, atol=1e-12)

@@ -115,3 +115,30 @@ def test_solver_cache_updates_a_solver_of_the_same_structure_and_matches_a_fresh
     third, qb3 = _sdp(N=3)
     third.solve(np.zeros((3, 1)), qb3, cache=cache)
     assert (cache.setups, cache.updates) == (2, 1)
+
+
+def test_one_refinement_step_reaches_the_same_optimum():
+    """``refinement = 1`` (the search's solves): the same optimum as Clarabel's default
+    iterative refinement, to the solver's tolerance."""
+    sdp, qb = _sdp()
+    gamma = np.zeros((sdp.N, 1))
+    default = sdp.solve(gamma, qb, tol=1e-6)
+    one = sdp.solve(gamma, qb, tol=1e-6, refinement=1)
+    assert one.status == default.status == "Solved"
+    assert one.objective == pytest.approx(default.objective, rel=1e-5, abs=1e-6)
+
+
+def test_a_set_stop_event_ends_the_solve():
+    """A solve whose stop event is set (a search solve no longer needed) ends at its next
+    interior-point iteration with FunnelSolveFailed, and the SDP solves normally afterwards."""
+    import threading
+
+    from guidance.funnel.lmi import FunnelSolveFailed
+
+    sdp, qb = _sdp()
+    gamma = np.zeros((sdp.N, 1))
+    stop = threading.Event()
+    stop.set()
+    with pytest.raises(FunnelSolveFailed, match="CallbackTerminated after [01] it"):
+        sdp.solve(gamma, qb, stop=stop)
+    assert sdp.solve(gamma, qb, stop=threading.Event()).status == "Solved"

@@ -241,3 +241,18 @@ def test_window_refinement_keeps_the_checks_and_never_shrinks_the_entry(small_ca
     assert res.invariant and ref.validity.startswith("decay")
     assert len(ref.iterations) in (len(res.iterations), len(res.iterations) + 1)
     assert np.linalg.slogdet(ref.Q[0])[1] >= np.linalg.slogdet(res.Q[0])[1] - 1e-3
+
+
+def test_one_thread_gives_the_same_funnel(small_case):
+    """``funnel.threads`` (default 2) runs the search's solves and the final checks side by
+    side, the bisection's next step started before the current one is known: with one thread
+    (every solve in turn, none started in advance) the funnel, its γ and its iteration table
+    are the same."""
+    _scenario, plan, ref = small_case
+    sc = load_scenario(SCENARIO, [*SMALL, "funnel.threads=1"])
+    res = synthesize_for_plan(plan, sc, verbose=False)
+    assert np.array_equal(res.Q, ref.Q) and np.array_equal(res.Y, ref.Y)
+    assert np.array_equal(res.gamma, ref.gamma) and res.validity == ref.validity
+    assert [(r.iteration, r.status, r.solver_iterations) for r in res.iterations] == [
+        (r.iteration, r.status, r.solver_iterations) for r in ref.iterations]
+    assert res.decay.worst_decay == ref.decay.worst_decay

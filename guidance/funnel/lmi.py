@@ -43,6 +43,7 @@ in turn), which cuts the factorisation work about 3x (N1 = 4) to 5x (N = 30).
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass
 
@@ -534,15 +535,6 @@ class FunnelSDP:
         self.max_threads = 1
         self.chordal = False
         self.on_retry = None
-        #: iterative-refinement steps per KKT solve in the first settings of the default sequence
-        #: (None, the default: Clarabel's 10); retries and explicit ``attempts`` keep Clarabel's.
-        #: Measured at N = 10 (channel SDP, 25-26 iterations either way) one step cuts the CPU
-        #: time of a solve by ~20 % (the KKT solves from 27 % to 12 % of it), the N = 5, 10, 30
-        #: funnels pass the certificate and N = 30 gives the same funnel to 4 digits; but the
-        #: point moves by ~1e-4 relative (N = 5), enough for the cone-held re-plan of
-        #: tests/test_recompute.py (on the N = 5 funnel) to stop at SCvx's iteration limit, so
-        #: the synthesis does not set it.
-        self.refinement_steps: int | None = None
         # Clarabel settings tried in turn on NumericalError / InsufficientProgress
         # (static regularisation 1e-7: the default 1e-8 stalls on these SDPs). Measured on the
         # thesis case (N = 30): the channel SDP stalls after 9 iterations with "default" and
@@ -600,13 +592,24 @@ class FunnelSDP:
 
     def solve(self, gamma: np.ndarray, q_bound: np.ndarray, solver: str = "clarabel",
               tol: float = 1e-8, max_iter: int = 200, verbose: bool = False,
-              attempts: tuple | None = None, cache: SolverCache | None = None) -> SDPSolution:
+              attempts: tuple | None = None, cache: SolverCache | None = None,
+              refinement: int | None = None,
+              stop: threading.Event | None = None) -> SDPSolution:
         """Solve for (Q̂, Ŷ, ν, τ, s) with the given γ (N, n_o) and bounds.
 
         ``attempts`` replaces the sequence of Clarabel settings tried in turn on a numerical
         failure (default :attr:`clarabel_attempts`), e.g. to re-solve with one other setting.
         ``cache`` keeps the Clarabel solvers for the next SDP of the same structure
-        (:class:`SolverCache`).
+        (:class:`SolverCache`). ``refinement`` caps the iterative-refinement steps of each KKT
+        solve in the first settings of the default sequence (None: Clarabel's 10; the retries
+        keep them). One step is enough for a search solve, whose point is tested and, when it is
+        the funnel returned, certified: measured on the thesis case at N = 30 (channel SDP,
+        tolerance 1e-6), the same 28 iterations in 19.6 s instead of 24.3 s, objective equal to
+        6e-8 relative. Without refinement (13.7-14.6 s) the point misses the bounds
+        Q ⪯ Q_max, Y Q⁻¹ Yᵀ ⪯ R_max by its residual: the exact scaling into them is 0.988 at
+        N = 30 and 0.11 at N = 5 (against 0.9996 with one step).
+        ``stop``: once set (from another thread), Clarabel stops at its next iteration
+        (termination callback) and the solve raises :class:`FunnelSolveFailed`.
 
         Raises
         ------
@@ -642,12 +645,18 @@ class FunnelSDP:
                     st.max_step_fraction = opts["max_step_fraction"]
                 if "iterative_refinement_enable" in opts:
                     st.iterative_refinement_enable = opts["iterative_refinement_enable"]
-                if attempts is None and k == 0 and self.refinement_steps is not None:
-                    st.iterative_refinement_max_iter = self.refinement_steps
+                if attempts is None and k == 0 and refinement is not None:
+                    st.iterative_refinement_enable = refinement > 0
+                    st.iterative_refinement_max_iter = max(refinement, 1)
                 if cache is None:
-                    sol = clarabel.DefaultSolver(P, self.q, A, b, self.cones, st).solve()
+                    solver_k = clarabel.DefaultSolver(P, self.q, A, b, self.cones, st)
                 else:
-                    sol = cache.solver(name, P, self.q, A, b, self.cones, st).solve()
+                    solver_k = cache.solver(name, P, self.q, A, b, self.cones, st)
+                if stop is not None:
+                    solver_k.set_termination_callback(lambda _info: stop.is_set())
+                sol = solver_k.solve()
+                if stop is not None:
+                    solver_k.unset_termination_callback()
                 status = str(sol.status)
                 if status not in ("NumericalError", "InsufficientProgress"):
                     break

@@ -84,8 +84,17 @@ class FunnelSettings:
         iterate, per node (the final funnel's checks use 4 N_s fresh samples).
     search_tol : float
         Clarabel tolerance (gap and feasibility) of the solves of the search (validity
-        ``"decay"``). The funnel returned is certified by the independent LMI check; when its
-        point misses the certificate it is solved again at 1e-8 (the final solve's tolerance).
+        ``"decay"``), made with one step of iterative refinement. The funnel returned is
+        certified by the independent LMI check; when its point misses the certificate it is
+        solved again at 1e-8 with Clarabel's refinement (the final solve's tolerance).
+    threads : int
+        Threads of the synthesis (validity ``"decay"``): the search's SDP solves run up to this
+        many at once (the bisection's step after a pass starts beside the step under way, the
+        uniform fallback beside the window refinement, the γ sampling beside the check of the
+        γ = 0 funnel), and the final funnel's rate check and a-posteriori γ beside its decay
+        check. The funnel is the same for every value (1: one thing at a time); on the thesis
+        case at N = 30, 2 (the default; this machine has 2 cores) saves the wall time of one
+        of the three channel solves.
     gamma_refine_rounds : int
         Rounds of local search on the sampled maxima of (3.70) (0: sampling (3.72) only). On the
         thesis case 8 rounds raise γ by 15-35 % over 2000 samples per node, more than 4x the
@@ -130,6 +139,7 @@ class FunnelSettings:
     zeta_min: float = 0.6
     samples_per_node: int = 2000
     search_tol: float = 1.0e-6
+    threads: int = 2
     window_refine: bool = True
     rate_limits: str = "check"
     gamma_refine_rounds: int = 8
@@ -165,6 +175,7 @@ RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "funnel.zeta_min": (0.0, 1.0, True),
     "funnel.samples_per_node": (1, 1_000_000, False),
     "funnel.search_tol": (1.0e-10, 1.0e-3, False),
+    "funnel.threads": (1, 8, False),
     "funnel.gamma_refine_rounds": (0, 1000, False),
     "funnel.max_iterations": (0, 1000, False),
     "funnel.w_q0": (0.0, None, True),

@@ -34,8 +34,10 @@
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -149,8 +151,9 @@ GAMMA_STEP_MARGIN = 1.02
 #: Target of the rate scaling on the search's samples (the fresh check has 4x as many, and a
 #: sampled maximum is a lower bound).
 RATE_TARGET = 0.97
-#: Clarabel tolerance of a full-accuracy solve (:meth:`FunnelSDP.solve`'s default).
-FINAL_TOL = 1.0e-8
+#: Iterative-refinement steps of the search's solves (γ = 0 and the bisection, at
+#: ``settings.search_tol``): :meth:`FunnelSDP.solve`, one step cuts a channel solve by ~20 %.
+SEARCH_REFINEMENT = 1
 
 
 def fill_ratio(Q: np.ndarray, Q_bound: np.ndarray) -> float:
@@ -330,11 +333,18 @@ def synthesize_funnel(
     say("funnel: iteration 0 (gamma = 0, channel-free LMIs) ...")
     sdp0 = FunnelSDP(t, Ah, Bh, Rh, None, s.alpha, objective=objective, w_q0=s.w_q0,
                      w_q=s.w_q, margin=s.lmi_margin, speed_bound=v_bound)
-    sol = sdp0.solve(gamma, Qmax_h, solver=inner, tol=s.search_tol)
+    sol = sdp0.solve(gamma, Qmax_h, solver=inner, tol=s.search_tol,
+                     refinement=SEARCH_REFINEMENT)
     timings["sdp_gamma0_s"] = sol.solve_time_s
     record(0, sol, fill_ratio(sol.Q[0], Qmax_h[0]), gamma, 0.0, sdp0.size)
     cert_mult, final_sdp = mult, sdp
     candidates, c_used = [], None
+    search: list[_SearchSolves] = []
+
+    def solves_for(run: Callable) -> _SearchSolves:
+        search.append(_SearchSolves(run, s.threads))
+        return search[-1]
+
     if s.max_iterations == 0:
         say("funnel: max_iterations = 0: returning the gamma = 0 funnel (step 2 of Algorithm 1, "
             "the linearisation's); the nonlinear channels are not accounted for")
@@ -343,7 +353,7 @@ def synthesize_funnel(
     elif s.validity == "decay":
         candidates, converged = _decay_search(
             sdp, sol, Qmax_h, ref, A, B, scaling, mult, p, mask, s, seed, inner, say, record,
-            timings)
+            timings, solves_for)
         last, gamma, c_used = candidates[0]
         Qb = sol.Q
         if last is sol:  # the γ = 0 funnel met the check: its LMIs are the channel-free ones
@@ -395,11 +405,12 @@ def synthesize_funnel(
         tc = time.perf_counter()
         sol, cert = certify(sol, gamma)
         # An interior-point point that stops at reduced accuracy ("AlmostSolved", seen on short
-        # references, or a search solve at ``search_tol``) can miss the certificate by its
-        # residual: solve again at full accuracy, with the solver's settings in turn, and keep
-        # the first point that passes.
-        # (at search_tol = 1e-8 the first setting is the solve just made)
-        first = 0 if s.search_tol > FINAL_TOL else 1
+        # references, or a search solve at ``search_tol`` with one refinement step) can miss
+        # the certificate by its residual: solve again at full accuracy, with the solver's
+        # settings in turn, and keep the first point that passes (a full-accuracy solve of the
+        # Lipschitz iteration or the robust variant was made with the first setting already).
+        first = 1 if s.variant == "robust" or (s.validity == "lipschitz"
+                                                and s.max_iterations > 0) else 0
         for attempt in final_sdp.clarabel_attempts[first:]:
             if cert.passed:
                 break
@@ -422,25 +433,35 @@ def synthesize_funnel(
             f"{len(cert.margins)} matrices")
         return sol, cert
 
-    def fresh_decay(sol: SDPSolution) -> DecayCheck:
+    def posterior(sol: SDPSolution) -> np.ndarray:
+        tp = time.perf_counter()
+        post = estimate_gamma(ref, sol.Q, sol.Y, A, B, scaling, mult, p,
+                              4 * s.samples_per_node, np.random.default_rng([seed, 10_000]),
+                              input_mask=mask, refine_rounds=s.gamma_refine_rounds).gamma
+        timings["posterior_gamma_s"] = time.perf_counter() - tp
+        return post
+
+    checks_pool = ThreadPoolExecutor(s.threads) if s.threads > 1 else None
+
+    def fresh_checks(sol: SDPSolution) -> tuple[DecayCheck, RateCheck | None, Future]:
+        """The fresh checks of a funnel: decay (3.43), rates (3.17) and the a-posteriori γ
+        (reported), the last two in threads beside the first (``settings.threads``)."""
+        rc_job = _submit(checks_pool, rates, sol, 4 * s.samples_per_node, 10_002)
+        post_job = _submit(checks_pool, posterior, sol)
         td = time.perf_counter()
         dc = decay_check(ref, sol.Q, sol.Y, scaling, p, s.alpha, 4 * s.samples_per_node,
                          np.random.default_rng([seed, 10_001]), input_mask=mask)
         timings["decay_check_s"] = timings.get("decay_check_s", 0.0) + time.perf_counter() - td
         say(f"funnel: decay check (3.43) on the nonlinear model ({4 * s.samples_per_node} fresh "
             f"boundary samples per node + search): {describe_decay(dc)}")
-        return dc
-
-    def fresh_rates(sol: SDPSolution) -> RateCheck | None:
-        rc = rates(sol, 4 * s.samples_per_node, 10_002)
+        rc = rc_job.result()
         if rc is not None:
             say(f"funnel: rate limits (3.17) for the law in the funnel ({4 * s.samples_per_node} "
                 f"fresh samples per node + search): {describe_rates(rc)}")
-        return rc
+        return dc, rc, post_job
 
     final, cert = certified(final, gamma)
-    decay = fresh_decay(final)
-    rcheck = fresh_rates(final)
+    decay, rcheck, post_job = fresh_checks(final)
     if s.validity == "decay" and s.variant != "robust" and s.max_iterations > 0:
         # The funnel returned must pass both checks on fresh samples: where the largest one
         # that met the search's check misses one, fall back to the next larger c.
@@ -453,9 +474,10 @@ def synthesize_funnel(
                 if sol_c is None:
                     continue
             final, cert = certified(sol_c, gamma_c)
-            decay = fresh_decay(final)
-            rcheck = fresh_rates(final)
+            decay, rcheck, post_job = fresh_checks(final)
             gamma, c_used = gamma_c, c_c
+    for solves in search:  # the search's solves started in advance and not used
+        solves.close()
     beta = 1.0
     if (rcheck is not None and not rcheck.holds and s.rate_limits == "scale"
             and s.max_iterations > 0):
@@ -474,15 +496,12 @@ def synthesize_funnel(
             say(f"funnel: rate limits (3.17): scaling (Q, Y) by beta = {beta:.4f} (entry x "
                 f"{math.sqrt(beta):.3f}) so the law keeps them in the funnel ...")
             final, cert = certified(_scaled(final, beta), gamma)
-            decay = fresh_decay(final)
-            rcheck = fresh_rates(final)
+            decay, rcheck, post_job = fresh_checks(final)
         timings["rate_scaling_s"] = time.perf_counter() - tr
     Q, Y, K = physical_funnel(final, scaling, mask)
-    tp = time.perf_counter()
-    post = estimate_gamma(ref, final.Q, final.Y, A, B, scaling, mult, p, 4 * s.samples_per_node,
-                          np.random.default_rng([seed, 10_000]), input_mask=mask,
-                          refine_rounds=s.gamma_refine_rounds).gamma
-    timings["posterior_gamma_s"] = time.perf_counter() - tp
+    post = post_job.result()
+    if checks_pool is not None:
+        checks_pool.shutdown()
     if np.any(gamma > 0):
         ratio = float(np.max(post / np.maximum(gamma, 1e-300)))
         say(f"funnel: a-posteriori gamma on the final funnel ({4 * s.samples_per_node} fresh "
@@ -616,11 +635,85 @@ def _lipschitz_iteration(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray,
     return last, gamma, valid, converged, Qb
 
 
+def _submit(pool: ThreadPoolExecutor | None, fn: Callable, *args) -> Future:
+    """``fn(*args)`` in ``pool``, or at once when there is none (one thread): a Future either
+    way (its exception re-raised by ``result``)."""
+    if pool is not None:
+        return pool.submit(fn, *args)
+    job: Future = Future()
+    try:
+        job.set_result(fn(*args))
+    except BaseException as exc:  # noqa: BLE001 - handed to the caller through result()
+        job.set_exception(exc)
+    return job
+
+
+class _SearchSolves:
+    """The search's SDP solves, each with its decay check, ``workers`` at a time.
+
+    A solve starts when the search needs it, or earlier when the search can name it in advance
+    (:meth:`start`: the bisection's next step if this one passes; the uniform step beside the
+    window refinement, the fallback either way). Clarabel releases the GIL, so on two cores a
+    solve started in advance runs beside the one waited for (measured at N = 30: two channel
+    SDPs at once take 15.5 s, one alone 13.7 s). A solve's result is that of the same solve made
+    alone (each solve is deterministic and each check draws its own generator), so the funnel
+    does not depend on ``workers``; solves the search no longer needs are stopped (Clarabel's
+    termination callback, :meth:`discard`, :meth:`close`).
+    """
+
+    def __init__(self, run: Callable, workers: int) -> None:
+        self._run = run
+        self._pool = ThreadPoolExecutor(workers) if workers > 1 else None
+        self._jobs: dict = {}
+
+    def _guarded(self, gamma: np.ndarray, stop: threading.Event | None):
+        try:
+            return self._run(gamma, stop)
+        except (FunnelSolveFailed, FunnelInfeasible) as exc:
+            return exc
+
+    def call(self, fn: Callable, *args) -> Future:
+        """``fn(*args)`` in a thread of the search (at once with one worker)."""
+        return _submit(self._pool, fn, *args)
+
+    def start(self, key, gamma: np.ndarray) -> None:
+        """Start the solve ``key`` of ``gamma`` in the background (no-op with one worker)."""
+        if self._pool is not None and key not in self._jobs:
+            stop = threading.Event()
+            self._jobs[key] = (self._pool.submit(self._guarded, gamma, stop), stop)
+
+    def get(self, key, gamma: np.ndarray):
+        """The result of solve ``key`` (started now if it was not): ``run``'s return value.
+
+        Raises the solve's :class:`FunnelSolveFailed` or :class:`FunnelInfeasible`."""
+        if self._pool is None:
+            out = self._guarded(gamma, None)
+        else:
+            self.start(key, gamma)
+            out = self._jobs[key][0].result()
+        if isinstance(out, Exception):
+            raise out
+        return out
+
+    def discard(self, keep=()) -> None:
+        """Stop the solves started in advance that are not in ``keep``."""
+        for key, (job, stop) in list(self._jobs.items()):
+            if key not in keep and not job.done():
+                stop.set()
+                del self._jobs[key]
+
+    def close(self) -> None:
+        """Stop every solve still running and release the threads."""
+        self.discard()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+
+
 def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: DenseReference,
                   A: np.ndarray, B: np.ndarray, scaling: Scaling, mult: Multipliers,
                   p: ModelParams, mask: np.ndarray, s: FunnelSettings, seed: int, inner: str,
                   say: Callable[[str], None], record: Callable,
-                  timings: dict | None = None) -> tuple[list, bool]:
+                  timings: dict, solves_for: Callable) -> tuple[list, bool]:
     """Validity ``"decay"``: the smallest multiple c γ̂ of the sampled γ whose funnel meets (3.43).
 
     γ̂ is the Lipschitz estimate (3.72) on the region of Algorithm 1, the γ = 0 funnel with its
@@ -629,7 +722,9 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
     doubling while no funnel meets it), so i_max solves bracket the smallest c to 2^-i_max.
     The sector bound of γ̂ charges every sample with the worst direction of the channel term;
     the check asks only that the Lyapunov function decay at rate α on the funnel boundary, the
-    property the multiplier exists to ensure (3.48).
+    property the multiplier exists to ensure (3.48). The solves run ``settings.threads``
+    at a time (:class:`_SearchSolves`, made by ``solves_for(run)``): the step that follows a
+    pass starts beside the step under way.
 
     Returns
     -------
@@ -644,27 +739,42 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
     refinement (see the loop): the same funnel as the step followed by the refinement when the
     step's c passes, for one solve less.
     """
-    timings = {} if timings is None else timings
 
-    def check(sol: SDPSolution) -> tuple[DecayCheck, bool]:
+    def check(sol: SDPSolution) -> tuple[DecayCheck, bool, np.ndarray, float]:
         tc = time.perf_counter()
         dc = decay_check(ref, sol.Q, sol.Y, scaling, p, s.alpha, s.samples_per_node,
                          np.random.default_rng([seed, 2]), input_mask=mask)
-        timings["decay_search_s"] = timings.get("decay_search_s", 0.0) + time.perf_counter() - tc
         node_ok = dc.vdot + dc.alpha <= 0.0
-        return dc, bool(np.all(node_ok)), node_ok
+        return dc, bool(np.all(node_ok)), node_ok, time.perf_counter() - tc
 
-    dc, ok, _ = check(sol0)
-    say(f"funnel: iteration 0: decay check: {describe_decay(dc)}")
-    if ok:
-        return [(sol0, np.zeros((len(sol0.Q), len(mult.E))), "0")], True
-    tg = time.perf_counter()
-    say(f"funnel: sampling gamma on the gamma = 0 funnel ({s.samples_per_node} samples x "
-        f"{len(sol0.Q)} nodes) ...")
-    g_hat = estimate_gamma(ref, sol0.Q, sol0.Y, A, B, scaling, mult, p, s.samples_per_node,
+    def run(gamma: np.ndarray, stop: threading.Event | None):
+        """One search solve and its decay check."""
+        sol = sdp.solve(gamma, Qmax_h, solver=inner, tol=s.search_tol,
+                        refinement=SEARCH_REFINEMENT, stop=stop)
+        return (sol, *check(sol))
+
+    def account(sol: SDPSolution, check_s: float) -> None:
+        timings["sdp_search_s"] = timings.get("sdp_search_s", 0.0) + sol.solve_time_s
+        timings["decay_search_s"] = timings.get("decay_search_s", 0.0) + check_s
+
+    def sample_gamma() -> tuple[np.ndarray, float]:
+        tg = time.perf_counter()
+        g = estimate_gamma(ref, sol0.Q, sol0.Y, A, B, scaling, mult, p, s.samples_per_node,
                            np.random.default_rng([seed, 1]), input_mask=mask,
                            refine_rounds=s.gamma_refine_rounds).gamma
-    g_time = time.perf_counter() - tg
+        return g, time.perf_counter() - tg
+
+    solves = solves_for(run)
+    g_job = solves.call(sample_gamma)  # beside the check of the γ = 0 funnel (needed if it fails)
+    dc, ok, _, check_s = check(sol0)
+    timings["decay_search_s"] = timings.get("decay_search_s", 0.0) + check_s
+    say(f"funnel: iteration 0: decay check: {describe_decay(dc)}")
+    if ok:
+        solves.close()
+        return [(sol0, np.zeros((len(sol0.Q), len(mult.E))), "0")], True
+    say(f"funnel: sampling gamma on the gamma = 0 funnel ({s.samples_per_node} samples x "
+        f"{len(sol0.Q)} nodes) ...")
+    g_hat, g_time = g_job.result()
     timings["gamma_sampling_s"] = timings.get("gamma_sampling_s", 0.0) + g_time
     lo, hi, c, lo_ok = 0.0, math.inf, 0.5, None
     passed: list[tuple[float, SDPSolution | Callable, np.ndarray, str]] = []
@@ -678,71 +788,84 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
         ok_nb[:-1] &= lo_ok[1:]
         return ok_nb, np.where(ok_nb, lo, top)
 
+    missed: set = set()  # window solves that missed the check
+
     def window_solve(it: int, lo: float, ok_nb: np.ndarray, top: float, c_node: np.ndarray):
         """Solve and check the per-window c; the funnel when it meets the check, else None."""
+        key = ("window", lo, top, ok_nb.tobytes())
+        if key in missed:
+            return None
         say(f"funnel: window refinement: c = {lo:.4g} at {int(ok_nb.sum())} of "
             f"{len(ok_nb)} nodes, {top:.4g} elsewhere, solving SDP ...")
+        missed.add(key)
         try:
-            sol = sdp.solve(c_node[:, None] * g_hat, Qmax_h, solver=inner, tol=s.search_tol)
+            sol, dc, ok, _, check_s = solves.get(key, c_node[:, None] * g_hat)
         except (FunnelSolveFailed, FunnelInfeasible) as exc:
             say(f"funnel: window refinement: {exc}")
             return None
-        timings["sdp_search_s"] = timings.get("sdp_search_s", 0.0) + sol.solve_time_s
-        dc, ok, _ = check(sol)
+        account(sol, check_s)
         record(it, sol, fill_ratio(sol.Q[0], sol0.Q[0]), c_node[:, None] * g_hat, 0.0)
         say(f"funnel: window refinement: decay check: {describe_decay(dc)}")
         if not ok:
             return None
+        missed.discard(key)
         label = f"{lo:.4g} at {int(ok_nb.sum())} nodes, {top:.4g} at {int((~ok_nb).sum())}"
         return float(c_node.mean()), sol, c_node[:, None] * g_hat, label
 
     def deferred(c: float) -> Callable[[], SDPSolution | None]:
-        """The uniform c funnel, solved and checked when asked (a fallback candidate)."""
-        def run() -> SDPSolution | None:
+        """The uniform c funnel, solved (or waited for) and checked when asked (a fallback)."""
+        def run_c() -> SDPSolution | None:
             say(f"funnel: gamma = {c:.4g} x sampled (the bisection step the window refinement "
                 "took the place of), solving SDP ...")
             try:
-                sol = sdp.solve(c * g_hat, Qmax_h, solver=inner, tol=s.search_tol)
+                sol, dc, ok, _, check_s = solves.get(c, c * g_hat)
             except (FunnelSolveFailed, FunnelInfeasible) as exc:
                 say(f"funnel: {exc}")
                 return None
-            timings["sdp_search_s"] = timings.get("sdp_search_s", 0.0) + sol.solve_time_s
-            dc, ok, _ = check(sol)
+            account(sol, check_s)
             record(len(tried) + 2, sol, fill_ratio(sol.Q[0], sol0.Q[0]), c * g_hat, 0.0)
             say(f"funnel: decay check: {describe_decay(dc)}")
             return sol if ok else None
-        return run
+        return run_c
+
+    def merges(it: int, lo: float, hi: float) -> bool:
+        """Iteration ``it`` is the last bisection step solved with the window refinement."""
+        return (s.window_refine and it == s.max_iterations and lo > 0.0 and math.isfinite(hi)
+                and it > 1)
 
     merged = False
     for it in range(1, s.max_iterations + 1):
-        if (s.window_refine and it == s.max_iterations and lo > 0.0 and math.isfinite(hi)
-                and it > 1):
+        if merges(it, lo, hi):
             # The last bisection step c = (lo + hi)/2 and the window refinement in one solve:
             # c_lo where the c_lo funnel met the checks (and both neighbours), c elsewhere. When
             # it meets the check this is the funnel the bisection step followed by the
             # refinement gives when c passes (the thesis case), one solve fewer; the uniform c
-            # funnel stays a fallback candidate, solved only when asked. When it misses, the
-            # bisection step and the refinement follow as before (one solve more).
+            # funnel stays a fallback candidate, waited for only when asked (it runs beside the
+            # refinement). When it misses, the bisection step and the refinement follow as
+            # before (one solve more).
             ok_nb, c_node = window(lo, lo_ok, c)
             if np.any(ok_nb):
+                solves.start(c, c * g_hat)
                 found = window_solve(it, lo, ok_nb, c, c_node)
                 if found is not None:
                     passed.extend([found, (c, deferred(c), c * g_hat, f"{c:.4g}")])
                     merged = True
+                    solves.discard(keep=(c,))
                     break
+        c_pass = 0.5 * (lo + c)  # the next step when c passes
+        if it < s.max_iterations and not merges(it + 1, lo, c):
+            solves.start(c_pass, c_pass * g_hat)
         say(f"funnel: iteration {it}: gamma = {c:.4g} x sampled, solving SDP ...")
         try:
-            sol = sdp.solve(c * g_hat, Qmax_h, solver=inner, tol=s.search_tol)
+            sol, dc, ok, node_ok, check_s = solves.get(c, c * g_hat)
         except (FunnelSolveFailed, FunnelInfeasible) as exc:
             if not tried:
+                solves.close()
                 raise
             say(f"funnel: iteration {it}: {exc}; keeping the iterations before")
             break
-        timings["sdp_search_s"] = timings.get("sdp_search_s", 0.0) + sol.solve_time_s
-        tc = time.perf_counter()
-        dc, ok, node_ok = check(sol)
-        record(it, sol, fill_ratio(sol.Q[0], sol0.Q[0]), c * g_hat,
-               g_time + time.perf_counter() - tc)
+        account(sol, check_s)
+        record(it, sol, fill_ratio(sol.Q[0], sol0.Q[0]), c * g_hat, g_time + check_s)
         g_time = 0.0
         say(f"funnel: iteration {it}: decay check: {describe_decay(dc)}")
         tried.append((sol.status == "Solved", dc.worst_decay, sol, c * g_hat, c))
@@ -752,6 +875,7 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
         else:
             lo, lo_ok = c, node_ok
         c = 0.5 * (lo + hi) if math.isfinite(hi) else 2.0 * c
+        solves.discard(keep=(c,))
     if s.window_refine and passed and lo > 0.0 and not merged:
         # per node window: c_lo where the c_lo funnel met the checks in the window and in both
         # neighbours, c_hi elsewhere. A smaller γ only relaxes the LMIs, so the entry is at
@@ -761,6 +885,8 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
             found = window_solve(len(tried) + 1, lo, ok_nb, hi, c_node)
             if found is not None:
                 passed.append(found)
+    if not merged:
+        solves.discard()
     if passed:
         return [(sol, gamma, label) for _c, sol, gamma, label in
                 sorted(passed, key=lambda r: r[0])], True
