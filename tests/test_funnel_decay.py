@@ -105,8 +105,8 @@ def test_linear_only_funnel_is_left_where_the_check_finds_vdot_positive(small_ca
 
 
 def test_funnel_points_in_chunks_are_the_points_of_one_batch(small_case, monkeypatch):
-    """``funnel_points`` evaluates its samples in chunks on threads (``POINT_CHUNK``): every
-    point is the one a single batch gives, bit for bit, and V = |s|² on each."""
+    """``funnel_points`` evaluates its samples in chunks (``POINT_CHUNK``): every point is the
+    one a single batch gives, bit for bit, and V = |s|² on each."""
     from guidance.funnel import lipschitz
     from guidance.funnel.synthesis import funnel_problem
     from pdgsim.funnelplan import funnel_settings
@@ -127,3 +127,56 @@ def test_funnel_points_in_chunks_are_the_points_of_one_batch(small_case, monkeyp
         assert np.array_equal(getattr(whole, f), getattr(chunked, f)), f
     V = np.einsum("mi,mi->m", chunked.eta_h, chunked.p_eta_h)
     np.testing.assert_allclose(V, np.einsum("mi,mi->m", ss, ss), rtol=1e-9, atol=1e-12)
+
+
+def test_interval_factor_is_a_continuous_factor_of_the_interpolated_q():
+    """``interval_factors``: F(t) F(t)ᵀ equals the linear interpolation of the node matrices
+    (checked against ``interpolate_nodes``), F is the symmetric root at t_0 and continuous at
+    every node, the points agree with the eigendecomposition's up to the rotation of the
+    ball (same Q⁻¹-norm, same K η for η given), and a matrix that is not positive definite
+    falls back to the eigendecomposition."""
+    from guidance.funnel import lipschitz
+    from guidance.funnel.scaling import Scaling
+
+    rng = np.random.default_rng(11)
+    N, n = 6, 13
+    G = rng.standard_normal((N, n, n))
+    Q = G @ np.swapaxes(G, 1, 2) + 0.05 * np.eye(n)
+    Y = rng.standard_normal((N, 6, n))
+    t_nodes = np.cumsum(rng.uniform(0.5, 1.5, N))
+
+    class _Ref:  # funnel_points reads only the node times of the reference
+        pass
+
+    ref = _Ref()
+    ref.t_nodes = t_nodes
+    sc = Scaling(sx=np.ones(n), su=np.ones(6))
+    mask = np.ones(6, bool)
+    tt = np.r_[t_nodes[0], rng.uniform(t_nodes[0], t_nodes[-1], 300), t_nodes[1:-1] - 1e-10,
+               t_nodes[1:-1] + 1e-10]
+    ss = lipschitz.unit_ball_samples(rng, len(tt), n)
+    pts = lipschitz.funnel_points(ref, Q, Y, sc, mask, tt, ss)
+    Qt = lipschitz.interpolate_nodes(t_nodes, Q, tt)
+    # F F' = Q(t): columns of F from the points of the unit vectors
+    e = np.eye(n)
+    F = np.stack([lipschitz.funnel_points(ref, Q, Y, sc, mask, tt, np.repeat(e[j][None],
+                                                                            len(tt), 0)).eta_h
+                  for j in range(n)], axis=-1)
+    np.testing.assert_allclose(F @ np.swapaxes(F, 1, 2), Qt, rtol=1e-10,
+                               atol=1e-10 * np.abs(Qt).max())
+    w, U = np.linalg.eigh(Q[0])
+    np.testing.assert_allclose(F[0], (U * np.sqrt(w)) @ U.T, atol=1e-10)
+    k = N - 2
+    np.testing.assert_allclose(F[301:301 + k], F[301 + k:], atol=1e-7 * np.abs(F).max())
+    # Q(t)⁻¹ η and K η for the η drawn, against a direct solve
+    np.testing.assert_allclose(np.einsum("mij,mj->mi", Qt, pts.p_eta_h), pts.eta_h,
+                               atol=1e-9 * np.abs(pts.eta_h).max())
+    Yt = lipschitz.interpolate_nodes(t_nodes, Y, tt)
+    K_eta = np.einsum("mij,mj->mi", Yt, np.linalg.solve(Qt, pts.eta_h[..., None])[..., 0])
+    np.testing.assert_allclose(pts.xi_h, K_eta, atol=1e-8 * np.abs(K_eta).max())
+    # a singular node matrix: no factor, the eigendecomposition's points (V = |s|² still)
+    Qs = Q.copy()
+    Qs[2] = G[2] @ np.diag(np.r_[np.ones(n - 1), 0.0]) @ G[2].T
+    assert lipschitz.interval_factors(Qs) is None
+    sing = lipschitz.funnel_points(ref, Qs, Y, sc, mask, tt[:50], ss[:50])
+    assert np.all(np.isfinite(sing.eta_h)) and np.all(np.isfinite(sing.xi_h))

@@ -40,7 +40,7 @@ class DecayCheck:
     Attributes
     ----------
     vdot : (N,) largest V̇ found on the boundary in each node's window (invariance: ≤ 0)
-    t_worst : (N,) time of it;  s_worst : (N, 13) its unit direction, η = Q̂(t)^{1/2} s scaled
+    t_worst : (N,) time of it;  s_worst : (N, 13) its unit direction, η = F(t) s scaled (:func:`funnel_points`)
     alpha : decay rate of (3.43);  samples : sample count (before the local search)
     """
 
@@ -69,7 +69,7 @@ class DecayCheck:
 def closed_loop_points(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
                        scaling: Scaling, mask: np.ndarray, p: ModelParams, tt: np.ndarray,
                        ss: np.ndarray):
-    """The funnel points η = Q̂(t)^{1/2} s at times ``tt`` and, on the nonlinear model under the
+    """The funnel points η = F(t) s (:func:`~guidance.funnel.lipschitz.funnel_points`) at times ``tt`` and, on the nonlinear model under the
     law u = ū + K(t)(x − x̄), their scaled error rate η̂̇; with the interval index k of every
     time, its length Δt (M, 1, 1) and Q̂̇ of the interval (Q̂ linear between nodes).
 
@@ -90,7 +90,7 @@ def closed_loop_points(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray
 def boundary_vdot(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scaling: Scaling,
                   mask: np.ndarray, p: ModelParams, tt: np.ndarray,
                   ss: np.ndarray) -> np.ndarray:
-    """V̇ at the funnel points η = Q̂(t)^{1/2} s, on the nonlinear model (module docstring).
+    """V̇ at the funnel points η = F(t) s, on the nonlinear model (module docstring).
 
     Parameters
     ----------

@@ -22,7 +22,6 @@ node and on/inside the ellipsoid, everything in scaled units, and refined by a l
 from __future__ import annotations
 
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,10 +85,18 @@ def sample_times(t_nodes: np.ndarray, per_node: int, rng: np.random.Generator) -
 
 def funnel_points(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scaling: Scaling,
                   mask: np.ndarray, tt: np.ndarray, ss: np.ndarray) -> FunnelPoints:
-    """Points η = Q(t)^{1/2} s of the funnel and their feedback ξ = K(t) η, for unit-ball s.
+    """Points η = F(t) s of the funnel, F Fᵀ = Q̂(t), and their feedback ξ = K(t) η, for
+    unit-ball s (V = ηᵀ Q̂⁻¹ η = |s|²).
 
-    Q(t), Y(t) are the linear interpolation of the scaled node matrices (§3.5.2) and
-    K η = Y Q⁻¹ η = Y Q^{-1/2} s, which stays bounded for a nearly singular Q.
+    Q(t), Y(t) are the linear interpolation of the scaled node matrices (§3.5.2). F is the
+    factor of :func:`interval_factors`, continuous in t like the symmetric root Q̂^{1/2} (so a
+    local search in (t, s) moves η locally across nodes too), with Q̂⁻¹ η = F⁻ᵀ s and
+    K η = Y(t) F⁻ᵀ s; where a node matrix is not positive definite, the symmetric root of each
+    sample's eigendecomposition (K η = Y Q̂^{-1/2} s, bounded for a nearly singular Q̂).
+    Measured on the thesis case (N = 30, 60 000 samples): 0.11 s against 1.3 s for the
+    eigendecompositions. The map differs from the symmetric root's by a rotation of the unit
+    ball at every t, so a sample set draws other boundary points than the root drew (the
+    distribution of η is the same).
 
     Parameters
     ----------
@@ -101,43 +108,81 @@ def funnel_points(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, sca
     -------
     FunnelPoints
     """
-    chunks = [slice(i, i + POINT_CHUNK) for i in range(0, len(tt), POINT_CHUNK)]
-    if len(chunks) <= 1:
-        return _funnel_points(ref, Q_hat, Y_hat, scaling, mask, tt, ss)
-    parts = list(_points_pool().map(
-        lambda sl: _funnel_points(ref, Q_hat, Y_hat, scaling, mask, tt[sl], ss[sl]), chunks))
+    factors = interval_factors(Q_hat)
+    parts = [_funnel_points(ref, factors, Q_hat, Y_hat, scaling, mask, tt[i:i + POINT_CHUNK],
+                            ss[i:i + POINT_CHUNK]) for i in range(0, max(len(tt), 1), POINT_CHUNK)]
+    if len(parts) == 1:
+        return parts[0]
     return FunnelPoints(*(np.concatenate([getattr(part, f) for part in parts])
                           for f in ("eta", "xi", "eta_h", "xi_h", "p_eta_h")))
 
 
-#: Samples per chunk of :func:`funnel_points`, and threads over the chunks. Each sample's point
-#: is computed on its own (batched eigendecompositions, which release the GIL), so the points are
-#: bit-identical for any chunking. Measured on the thesis case (N = 30, 60 000 samples): 1.31 s
-#: in one batch, 0.82 s in chunks (cache), 0.52 s on 2 threads.
+#: Samples per chunk of :func:`funnel_points`: each sample's point is computed on its own, so
+#: the points do not depend on the chunking, and chunks of a few thousand stay in the cache
+#: (thesis case, N = 30, 240 000 samples: 1.35 s in one batch, 0.32 s in chunks).
 POINT_CHUNK = 4096
-POINT_THREADS = 2
-_POOL: list[ThreadPoolExecutor] = []
 
 
-def _points_pool() -> ThreadPoolExecutor:
-    if not _POOL:
-        _POOL.append(ThreadPoolExecutor(POINT_THREADS, thread_name_prefix="funnel-points"))
-    return _POOL[0]
+def interval_factors(Q_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                   np.ndarray] | None:
+    """A factor F(t), F Fᵀ = Q̂(t), continuous in t, for Q̂ linear between nodes (§3.5.2); None
+    when a node matrix is not positive definite.
+
+    F(t_0) = Q̂_0^{1/2}; on interval k, with C = F_k⁻¹ Q̂_k+1 F_k⁻ᵀ = V diag(d) Vᵀ and
+    t = (1 - λ) t_k + λ t_k+1,
+
+        F(t) = F_k V diag((1 - λ) + λ d)^{1/2} Vᵀ,   F_k+1 = F_k V diag(d)^{1/2} Vᵀ,
+
+    so F F ᵀ = (1 - λ) Q̂_k + λ Q̂_k+1, and F⁻ᵀ = F_k⁻ᵀ V diag(...)^{-1/2} Vᵀ. A point η = F s
+    and Q̂⁻¹ η = F⁻ᵀ s then cost three matrix products per sample, against an
+    eigendecomposition of Q̂(t) for the symmetric root.
+
+    Returns
+    -------
+    (F_k V, F_k⁻ᵀ V, V, d) per interval: (N-1, n, n) x 3, (N-1, n)
+    """
+    Q = 0.5 * (Q_hat + np.swapaxes(Q_hat, -1, -2))
+    w, U = np.linalg.eigh(Q[0])
+    if w[0] <= 0.0:
+        return None
+    F = (U * np.sqrt(w)) @ U.T
+    out = []
+    for k in range(len(Q) - 1):
+        Fi = np.linalg.inv(F)
+        C = Fi @ Q[k + 1] @ Fi.T
+        d, V = np.linalg.eigh(0.5 * (C + C.T))
+        if d[0] <= 0.0:
+            return None
+        out.append((F @ V, Fi.T @ V, V, d))
+        F = (F @ V * np.sqrt(d)) @ V.T
+    return tuple(np.array(x) for x in zip(*out))
 
 
-def _funnel_points(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scaling: Scaling,
-                   mask: np.ndarray, tt: np.ndarray, ss: np.ndarray) -> FunnelPoints:
-    """:func:`funnel_points` on one chunk of samples."""
+def _funnel_points(ref: DenseReference, factors: tuple | None, Q_hat: np.ndarray,
+                   Y_hat: np.ndarray, scaling: Scaling, mask: np.ndarray, tt: np.ndarray,
+                   ss: np.ndarray) -> FunnelPoints:
+    """:func:`funnel_points` on one chunk of samples (``factors``: :func:`interval_factors`)."""
     t_nodes = ref.t_nodes
-    Qt = interpolate_nodes(t_nodes, Q_hat, tt)
-    Yt = interpolate_nodes(t_nodes, Y_hat, tt)
-    w, vec = np.linalg.eigh(0.5 * (Qt + np.swapaxes(Qt, -1, -2)))
-    w = np.maximum(w, 0.0)
-    inv = np.where(w > 1e-14 * w[:, -1:], 1.0 / np.sqrt(np.maximum(w, 1e-300)), 0.0)
-    sv = np.einsum("mji,mj->mi", vec, ss)
-    eta_h = np.einsum("mij,mj->mi", vec, np.sqrt(w) * sv)
-    p_eta = np.einsum("mij,mj->mi", vec, inv * sv)
-    xi_h = np.einsum("mij,mj->mi", Yt, p_eta)
+    if factors is None:
+        Qt = interpolate_nodes(t_nodes, Q_hat, tt)
+        Yt = interpolate_nodes(t_nodes, Y_hat, tt)
+        w, vec = np.linalg.eigh(0.5 * (Qt + np.swapaxes(Qt, -1, -2)))
+        w = np.maximum(w, 0.0)
+        inv = np.where(w > 1e-14 * w[:, -1:], 1.0 / np.sqrt(np.maximum(w, 1e-300)), 0.0)
+        sv = np.einsum("mji,mj->mi", vec, ss)
+        eta_h = np.einsum("mij,mj->mi", vec, np.sqrt(w) * sv)
+        p_eta = np.einsum("mij,mj->mi", vec, inv * sv)
+        xi_h = np.einsum("mij,mj->mi", Yt, p_eta)
+    else:
+        FV, FiV, V, d = factors
+        k = np.clip(np.searchsorted(t_nodes, tt, side="right") - 1, 0, len(t_nodes) - 2)
+        lam = ((tt - t_nodes[k]) / (t_nodes[k + 1] - t_nodes[k]))[:, None]
+        root = np.sqrt((1.0 - lam) + lam * d[k])
+        vs = np.einsum("mji,mj->mi", V[k], ss)
+        eta_h = np.einsum("mij,mj->mi", FV[k], root * vs)
+        p_eta = np.einsum("mij,mj->mi", FiV[k], vs / root)
+        xi_h = (1.0 - lam) * np.einsum("mij,mj->mi", Y_hat[k], p_eta) + lam * np.einsum(
+            "mij,mj->mi", Y_hat[k + 1], p_eta)
     xi = np.zeros((len(tt), len(mask)))
     xi[:, mask] = xi_h * scaling.su[mask]
     return FunnelPoints(eta=eta_h * scaling.sx, xi=xi, eta_h=eta_h, xi_h=xi_h, p_eta_h=p_eta)

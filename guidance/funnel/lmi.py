@@ -607,7 +607,10 @@ class FunnelSDP:
         tolerance 1e-6), the same 28 iterations in 19.6 s instead of 24.3 s, objective equal to
         6e-8 relative. Without refinement (13.7-14.6 s) the point misses the bounds
         Q ⪯ Q_max, Y Q⁻¹ Yᵀ ⪯ R_max by its residual: the exact scaling into them is 0.988 at
-        N = 30 and 0.11 at N = 5 (against 0.9996 with one step).
+        N = 30 and 0.11 at N = 5 (against 0.9996 with one step). (An earlier session kept
+        Clarabel's refinement because one step moved the N = 5 point by 1.5e-4 relative and a
+        cone-held re-plan of tests/test_recompute.py then stopped at SCvx's iteration limit;
+        with the re-plan's iteration cap since, that test passes with one step.)
         ``stop``: once set (from another thread), Clarabel stops at its next iteration
         (termination callback) and the solve raises :class:`FunnelSolveFailed`.
 

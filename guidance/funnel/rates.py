@@ -68,7 +68,8 @@ class RateCheck:
 def command_rates(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scaling: Scaling,
                   mask: np.ndarray, p: ModelParams, tt: np.ndarray,
                   ss: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Thrust command F and its rate Ḟ of the law (3.66) at η = Q̂(t)^{1/2} s (module docstring).
+    """Thrust command F and its rate Ḟ of the law (3.66) at the funnel points η = F(t) s
+    (:func:`~guidance.funnel.lipschitz.funnel_points`; module docstring).
 
     Parameters
     ----------

@@ -88,13 +88,13 @@ class FunnelSettings:
         certified by the independent LMI check; when its point misses the certificate it is
         solved again at 1e-8 with Clarabel's refinement (the final solve's tolerance).
     threads : int
-        Threads of the synthesis (validity ``"decay"``): the search's SDP solves run up to this
+        Threads of the synthesis: the search's SDP solves (validity ``"decay"``) run up to this
         many at once (the bisection's step after a pass starts beside the step under way, the
         uniform fallback beside the window refinement, the γ sampling beside the check of the
-        γ = 0 funnel), and the final funnel's rate check and a-posteriori γ beside its decay
-        check. The funnel is the same for every value (1: one thing at a time); on the thesis
-        case at N = 30, 2 (the default; this machine has 2 cores) saves the wall time of one
-        of the three channel solves.
+        γ = 0 funnel), and the final funnel's rate check beside its decay check. The funnel is
+        the same for every value; with 1 everything runs in turn and nothing in advance. On
+        the thesis case at N = 30, 2 (the default; this machine has 2 cores) saves the wall
+        time of one of the three channel solves.
     gamma_refine_rounds : int
         Rounds of local search on the sampled maxima of (3.70) (0: sampling (3.72) only). On the
         thesis case 8 rounds raise γ by 15-35 % over 2000 samples per node, more than 4x the

@@ -39,6 +39,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import Self
 
 import numpy as np
 
@@ -274,6 +275,16 @@ def synthesize_funnel(
     FunnelSolveFailed
         The solver failed numerically.
     """
+    with _SearchSolves(settings.threads) as solves:
+        return _synthesize(t, x_ref, u_ref, vehicle, environment, constraints, settings,
+                           disturbance_bounds, seed, progress, solves)
+
+
+def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
+                environment: Environment, constraints: Constraints, settings: FunnelSettings,
+                disturbance_bounds: np.ndarray | None, seed: int,
+                progress: Callable[[str], None] | None, solves: _SearchSolves) -> FunnelResult:
+    """:func:`synthesize_funnel` with the threads of ``solves``."""
     say = progress or (lambda _s: None)
     t_start = time.perf_counter()
     timings: dict = {}
@@ -339,12 +350,9 @@ def synthesize_funnel(
     record(0, sol, fill_ratio(sol.Q[0], Qmax_h[0]), gamma, 0.0, sdp0.size)
     cert_mult, final_sdp = mult, sdp
     candidates, c_used = [], None
-    search: list[_SearchSolves] = []
-
-    def solves_for(run: Callable) -> _SearchSolves:
-        search.append(_SearchSolves(run, s.threads))
-        return search[-1]
-
+    # a point of the Lipschitz iteration or the robust solve is a full-accuracy solve with the
+    # first settings; the search's points are not (search_tol, one refinement step)
+    full_accuracy = s.validity == "lipschitz" and s.max_iterations > 0
     if s.max_iterations == 0:
         say("funnel: max_iterations = 0: returning the gamma = 0 funnel (step 2 of Algorithm 1, "
             "the linearisation's); the nonlinear channels are not accounted for")
@@ -353,7 +361,7 @@ def synthesize_funnel(
     elif s.validity == "decay":
         candidates, converged = _decay_search(
             sdp, sol, Qmax_h, ref, A, B, scaling, mult, p, mask, s, seed, inner, say, record,
-            timings, solves_for)
+            timings, solves)
         last, gamma, c_used = candidates[0]
         Qb = sol.Q
         if last is sol:  # the γ = 0 funnel met the check: its LMIs are the channel-free ones
@@ -375,6 +383,8 @@ def synthesize_funnel(
                          speed_bound=v_bound)
         timings["build_robust_s"] = time.perf_counter() - tb
         final_sdp, cert_mult = rsdp, mult
+        solves.discard()  # the robust solve takes no fallback of the search
+        full_accuracy = True
         try:
             final = rsdp.solve(gamma, Qmax_h, solver="clarabel")
         except FunnelInfeasible as exc:
@@ -391,7 +401,8 @@ def synthesize_funnel(
         record(len(rows), final, fill_ratio(final.Q[0], Qb[0]), gamma, 0.0)
     elif final.solver != "clarabel":
         say("funnel: final accurate solve (clarabel) ...")
-        final = sdp.solve(gamma, Qmax_h, solver="clarabel")
+        final = final_sdp.solve(gamma, Qmax_h, solver="clarabel")
+        full_accuracy = True
         record(len(rows), final, fill_ratio(final.Q[0], Qb[0]), gamma, 0.0)
 
     def certify(sol: SDPSolution, gamma: np.ndarray) -> tuple[SDPSolution, Certificate]:
@@ -407,10 +418,9 @@ def synthesize_funnel(
         # An interior-point point that stops at reduced accuracy ("AlmostSolved", seen on short
         # references, or a search solve at ``search_tol`` with one refinement step) can miss
         # the certificate by its residual: solve again at full accuracy, with the solver's
-        # settings in turn, and keep the first point that passes (a full-accuracy solve of the
-        # Lipschitz iteration or the robust variant was made with the first setting already).
-        first = 1 if s.variant == "robust" or (s.validity == "lipschitz"
-                                                and s.max_iterations > 0) else 0
+        # settings in turn, and keep the first point that passes (after a full-accuracy solve,
+        # from the second setting on).
+        first = 1 if full_accuracy else 0
         for attempt in final_sdp.clarabel_attempts[first:]:
             if cert.passed:
                 break
@@ -433,21 +443,10 @@ def synthesize_funnel(
             f"{len(cert.margins)} matrices")
         return sol, cert
 
-    def posterior(sol: SDPSolution) -> np.ndarray:
-        tp = time.perf_counter()
-        post = estimate_gamma(ref, sol.Q, sol.Y, A, B, scaling, mult, p,
-                              4 * s.samples_per_node, np.random.default_rng([seed, 10_000]),
-                              input_mask=mask, refine_rounds=s.gamma_refine_rounds).gamma
-        timings["posterior_gamma_s"] = time.perf_counter() - tp
-        return post
-
-    checks_pool = ThreadPoolExecutor(s.threads) if s.threads > 1 else None
-
-    def fresh_checks(sol: SDPSolution) -> tuple[DecayCheck, RateCheck | None, Future]:
-        """The fresh checks of a funnel: decay (3.43), rates (3.17) and the a-posteriori γ
-        (reported), the last two in threads beside the first (``settings.threads``)."""
-        rc_job = _submit(checks_pool, rates, sol, 4 * s.samples_per_node, 10_002)
-        post_job = _submit(checks_pool, posterior, sol)
+    def fresh_checks(sol: SDPSolution) -> tuple[DecayCheck, RateCheck | None]:
+        """The fresh checks of a funnel: decay (3.43), and the rates (3.17) in a thread beside
+        it (``settings.threads``)."""
+        rc_job = solves.call(rates, sol, 4 * s.samples_per_node, 10_002)
         td = time.perf_counter()
         dc = decay_check(ref, sol.Q, sol.Y, scaling, p, s.alpha, 4 * s.samples_per_node,
                          np.random.default_rng([seed, 10_001]), input_mask=mask)
@@ -458,10 +457,10 @@ def synthesize_funnel(
         if rc is not None:
             say(f"funnel: rate limits (3.17) for the law in the funnel ({4 * s.samples_per_node} "
                 f"fresh samples per node + search): {describe_rates(rc)}")
-        return dc, rc, post_job
+        return dc, rc
 
     final, cert = certified(final, gamma)
-    decay, rcheck, post_job = fresh_checks(final)
+    decay, rcheck = fresh_checks(final)
     if s.validity == "decay" and s.variant != "robust" and s.max_iterations > 0:
         # The funnel returned must pass both checks on fresh samples: where the largest one
         # that met the search's check misses one, fall back to the next larger c.
@@ -474,10 +473,9 @@ def synthesize_funnel(
                 if sol_c is None:
                     continue
             final, cert = certified(sol_c, gamma_c)
-            decay, rcheck, post_job = fresh_checks(final)
+            decay, rcheck = fresh_checks(final)
             gamma, c_used = gamma_c, c_c
-    for solves in search:  # the search's solves started in advance and not used
-        solves.close()
+    solves.discard()  # the search's solves started in advance and not used
     beta = 1.0
     if (rcheck is not None and not rcheck.holds and s.rate_limits == "scale"
             and s.max_iterations > 0):
@@ -496,12 +494,14 @@ def synthesize_funnel(
             say(f"funnel: rate limits (3.17): scaling (Q, Y) by beta = {beta:.4f} (entry x "
                 f"{math.sqrt(beta):.3f}) so the law keeps them in the funnel ...")
             final, cert = certified(_scaled(final, beta), gamma)
-            decay, rcheck, post_job = fresh_checks(final)
+            decay, rcheck = fresh_checks(final)
         timings["rate_scaling_s"] = time.perf_counter() - tr
     Q, Y, K = physical_funnel(final, scaling, mask)
-    post = post_job.result()
-    if checks_pool is not None:
-        checks_pool.shutdown()
+    tp = time.perf_counter()
+    post = estimate_gamma(ref, final.Q, final.Y, A, B, scaling, mult, p, 4 * s.samples_per_node,
+                          np.random.default_rng([seed, 10_000]), input_mask=mask,
+                          refine_rounds=s.gamma_refine_rounds).gamma
+    timings["posterior_gamma_s"] = time.perf_counter() - tp
     if np.any(gamma > 0):
         ratio = float(np.max(post / np.maximum(gamma, 1e-300)))
         say(f"funnel: a-posteriori gamma on the final funnel ({4 * s.samples_per_node} fresh "
@@ -635,21 +635,29 @@ def _lipschitz_iteration(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray,
     return last, gamma, valid, converged, Qb
 
 
-def _submit(pool: ThreadPoolExecutor | None, fn: Callable, *args) -> Future:
-    """``fn(*args)`` in ``pool``, or at once when there is none (one thread): a Future either
-    way (its exception re-raised by ``result``)."""
-    if pool is not None:
-        return pool.submit(fn, *args)
-    job: Future = Future()
-    try:
-        job.set_result(fn(*args))
-    except BaseException as exc:  # noqa: BLE001 - handed to the caller through result()
-        job.set_exception(exc)
-    return job
+class _Later:
+    """``fn(*args)`` computed when its result is first asked for (the one-thread stand-in of a
+    Future: ``result``, ``cancel``, ``done``)."""
+
+    def __init__(self, fn: Callable, args: tuple) -> None:
+        self._fn, self._args, self._out = fn, args, None
+        self._done = False
+
+    def result(self):
+        if not self._done:
+            self._out, self._done = self._fn(*self._args), True
+        return self._out
+
+    def cancel(self) -> bool:
+        return True
+
+    def done(self) -> bool:
+        return self._done
 
 
 class _SearchSolves:
-    """The search's SDP solves, each with its decay check, ``workers`` at a time.
+    """The synthesis's threads: SDP solves of the search, each with its decay check, and
+    other work (:meth:`call`), ``workers`` at a time.
 
     A solve starts when the search needs it, or earlier when the search can name it in advance
     (:meth:`start`: the bisection's next step if this one passes; the uniform step beside the
@@ -657,63 +665,70 @@ class _SearchSolves:
     solve started in advance runs beside the one waited for (measured at N = 30: two channel
     SDPs at once take 15.5 s, one alone 13.7 s). A solve's result is that of the same solve made
     alone (each solve is deterministic and each check draws its own generator), so the funnel
-    does not depend on ``workers``; solves the search no longer needs are stopped (Clarabel's
-    termination callback, :meth:`discard`, :meth:`close`).
+    does not depend on ``workers``; with one worker nothing runs in advance, and nothing runs
+    that is not asked for. Solves no longer needed are stopped (:meth:`discard`; Clarabel's
+    termination callback), all of them on leaving the ``with`` block.
     """
 
-    def __init__(self, run: Callable, workers: int) -> None:
-        self._run = run
+    def __init__(self, workers: int) -> None:
         self._pool = ThreadPoolExecutor(workers) if workers > 1 else None
         self._jobs: dict = {}
 
-    def _guarded(self, gamma: np.ndarray, stop: threading.Event | None):
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *_exc) -> None:
+        self.discard()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def call(self, fn: Callable, *args) -> Future | _Later:
+        """``fn(*args)`` in a thread (with one worker: when its result is asked for)."""
+        if self._pool is None:
+            return _Later(fn, args)
+        return self._pool.submit(fn, *args)
+
+    @staticmethod
+    def _guarded(run: Callable, stop: threading.Event, *args):
         try:
-            return self._run(gamma, stop)
+            return run(*args, stop)
         except (FunnelSolveFailed, FunnelInfeasible) as exc:
             return exc
 
-    def call(self, fn: Callable, *args) -> Future:
-        """``fn(*args)`` in a thread of the search (at once with one worker)."""
-        return _submit(self._pool, fn, *args)
-
-    def start(self, key, gamma: np.ndarray) -> None:
-        """Start the solve ``key`` of ``gamma`` in the background (no-op with one worker)."""
+    def start(self, key, run: Callable, *args) -> None:
+        """Start solve ``key`` = ``run(*args, stop)`` in the background (no-op with one
+        worker or when started already)."""
         if self._pool is not None and key not in self._jobs:
             stop = threading.Event()
-            self._jobs[key] = (self._pool.submit(self._guarded, gamma, stop), stop)
+            self._jobs[key] = (self._pool.submit(self._guarded, run, stop, *args), stop)
 
-    def get(self, key, gamma: np.ndarray):
+    def get(self, key, run: Callable, *args):
         """The result of solve ``key`` (started now if it was not): ``run``'s return value.
 
         Raises the solve's :class:`FunnelSolveFailed` or :class:`FunnelInfeasible`."""
         if self._pool is None:
-            out = self._guarded(gamma, None)
+            out = self._guarded(run, threading.Event(), *args)
         else:
-            self.start(key, gamma)
+            self.start(key, run, *args)
             out = self._jobs[key][0].result()
         if isinstance(out, Exception):
             raise out
         return out
 
     def discard(self, keep=()) -> None:
-        """Stop the solves started in advance that are not in ``keep``."""
+        """Stop the solves started in advance that are not in ``keep`` and not done."""
         for key, (job, stop) in list(self._jobs.items()):
             if key not in keep and not job.done():
-                stop.set()
+                if not job.cancel():  # running: stop at its next iteration
+                    stop.set()
                 del self._jobs[key]
-
-    def close(self) -> None:
-        """Stop every solve still running and release the threads."""
-        self.discard()
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
 
 
 def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: DenseReference,
                   A: np.ndarray, B: np.ndarray, scaling: Scaling, mult: Multipliers,
                   p: ModelParams, mask: np.ndarray, s: FunnelSettings, seed: int, inner: str,
                   say: Callable[[str], None], record: Callable,
-                  timings: dict, solves_for: Callable) -> tuple[list, bool]:
+                  timings: dict, solves: _SearchSolves) -> tuple[list, bool]:
     """Validity ``"decay"``: the smallest multiple c γ̂ of the sampled γ whose funnel meets (3.43).
 
     γ̂ is the Lipschitz estimate (3.72) on the region of Algorithm 1, the γ = 0 funnel with its
@@ -723,8 +738,8 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
     The sector bound of γ̂ charges every sample with the worst direction of the channel term;
     the check asks only that the Lyapunov function decay at rate α on the funnel boundary, the
     property the multiplier exists to ensure (3.48). The solves run ``settings.threads``
-    at a time (:class:`_SearchSolves`, made by ``solves_for(run)``): the step that follows a
-    pass starts beside the step under way.
+    at a time (:class:`_SearchSolves`): the step that follows a pass starts beside the step
+    under way.
 
     Returns
     -------
@@ -764,13 +779,12 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
                            refine_rounds=s.gamma_refine_rounds).gamma
         return g, time.perf_counter() - tg
 
-    solves = solves_for(run)
     g_job = solves.call(sample_gamma)  # beside the check of the γ = 0 funnel (needed if it fails)
     dc, ok, _, check_s = check(sol0)
     timings["decay_search_s"] = timings.get("decay_search_s", 0.0) + check_s
     say(f"funnel: iteration 0: decay check: {describe_decay(dc)}")
     if ok:
-        solves.close()
+        g_job.cancel()
         return [(sol0, np.zeros((len(sol0.Q), len(mult.E))), "0")], True
     say(f"funnel: sampling gamma on the gamma = 0 funnel ({s.samples_per_node} samples x "
         f"{len(sol0.Q)} nodes) ...")
@@ -793,22 +807,22 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
     def window_solve(it: int, lo: float, ok_nb: np.ndarray, top: float, c_node: np.ndarray):
         """Solve and check the per-window c; the funnel when it meets the check, else None."""
         key = ("window", lo, top, ok_nb.tobytes())
-        if key in missed:
+        if key in missed:  # the same solve as a window that missed (the after-loop one)
             return None
         say(f"funnel: window refinement: c = {lo:.4g} at {int(ok_nb.sum())} of "
             f"{len(ok_nb)} nodes, {top:.4g} elsewhere, solving SDP ...")
-        missed.add(key)
         try:
-            sol, dc, ok, _, check_s = solves.get(key, c_node[:, None] * g_hat)
+            sol, dc, ok, _, check_s = solves.get(key, run, c_node[:, None] * g_hat)
         except (FunnelSolveFailed, FunnelInfeasible) as exc:
             say(f"funnel: window refinement: {exc}")
+            missed.add(key)
             return None
         account(sol, check_s)
         record(it, sol, fill_ratio(sol.Q[0], sol0.Q[0]), c_node[:, None] * g_hat, 0.0)
         say(f"funnel: window refinement: decay check: {describe_decay(dc)}")
         if not ok:
+            missed.add(key)
             return None
-        missed.discard(key)
         label = f"{lo:.4g} at {int(ok_nb.sum())} nodes, {top:.4g} at {int((~ok_nb).sum())}"
         return float(c_node.mean()), sol, c_node[:, None] * g_hat, label
 
@@ -818,7 +832,7 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
             say(f"funnel: gamma = {c:.4g} x sampled (the bisection step the window refinement "
                 "took the place of), solving SDP ...")
             try:
-                sol, dc, ok, _, check_s = solves.get(c, c * g_hat)
+                sol, dc, ok, _, check_s = solves.get(c, run, c * g_hat)
             except (FunnelSolveFailed, FunnelInfeasible) as exc:
                 say(f"funnel: {exc}")
                 return None
@@ -845,7 +859,7 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
             # before (one solve more).
             ok_nb, c_node = window(lo, lo_ok, c)
             if np.any(ok_nb):
-                solves.start(c, c * g_hat)
+                solves.start(c, run, c * g_hat)
                 found = window_solve(it, lo, ok_nb, c, c_node)
                 if found is not None:
                     passed.extend([found, (c, deferred(c), c * g_hat, f"{c:.4g}")])
@@ -854,15 +868,15 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
                     break
         c_pass = 0.5 * (lo + c)  # the next step when c passes
         if it < s.max_iterations and not merges(it + 1, lo, c):
-            solves.start(c_pass, c_pass * g_hat)
+            solves.start(c_pass, run, c_pass * g_hat)
         say(f"funnel: iteration {it}: gamma = {c:.4g} x sampled, solving SDP ...")
         try:
-            sol, dc, ok, node_ok, check_s = solves.get(c, c * g_hat)
+            sol, dc, ok, node_ok, check_s = solves.get(c, run, c * g_hat)
         except (FunnelSolveFailed, FunnelInfeasible) as exc:
             if not tried:
-                solves.close()
                 raise
             say(f"funnel: iteration {it}: {exc}; keeping the iterations before")
+            solves.discard()
             break
         account(sol, check_s)
         record(it, sol, fill_ratio(sol.Q[0], sol0.Q[0]), c * g_hat, g_time + check_s)
@@ -885,8 +899,6 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
             found = window_solve(len(tried) + 1, lo, ok_nb, hi, c_node)
             if found is not None:
                 passed.append(found)
-    if not merged:
-        solves.discard()
     if passed:
         return [(sol, gamma, label) for _c, sol, gamma, label in
                 sorted(passed, key=lambda r: r[0])], True
