@@ -198,7 +198,7 @@ def write_decay_figure(path, plan: Plan, check: DecayCheck, flights: list[DecayF
         b.plot(f.t, f.V, color="tab:red" if f.left else "tab:blue", lw=1.0)
     b.set_xlabel("t (s)")
     b.set_ylabel("V = ηᵀQ⁻¹η")
-    b.set_title("flights from the boundary, worst directions (red: leaves the funnel)")
+    b.set_title("flights from the boundary, worst directions\n(red: leaves the funnel)")
     if title:
         fig.suptitle(title)
     fig.savefig(path, dpi=120)
