@@ -180,3 +180,37 @@ def test_interval_factor_is_a_continuous_factor_of_the_interpolated_q():
     assert lipschitz.interval_factors(Qs) is None
     sing = lipschitz.funnel_points(ref, Qs, Y, sc, mask, tt[:50], ss[:50])
     assert np.all(np.isfinite(sing.eta_h)) and np.all(np.isfinite(sing.xi_h))
+
+
+def test_remainder_split_adds_up_and_vanishes_to_second_order(small_case):
+    """``remainder_split``: the linear part and the per-group remainders add up to V̇ of
+    ``boundary_vdot``; and at the nodes, shrinking the funnel by ε (η → εη) shrinks the
+    remainders' share of V̇ like ε (r = O(|η|²) exactly when A, B are the Jacobians of the
+    nonlinear model). Between nodes the LMIs' interpolated A(t), B(t) differ from the Jacobians
+    at x̄(t), so part of r is linear in η there and its share does not shrink."""
+    from guidance.funnel.decay import GROUPS, remainder_split
+    from guidance.funnel.lipschitz import unit_ball_samples
+    from guidance.funnel.synthesis import funnel_problem
+
+    scenario, plan, _ = small_case
+    fp = funnel_problem(plan.t, plan.x, plan.u, scenario.vehicle, scenario.environment,
+                        scenario.constraints, funnel_settings(scenario))
+    sc, mask = fp.scaling, fp.mask
+    Qh, Yh = sc.q_to_scaled(plan.Q), sc.y_to_scaled(plan.Y)[:, mask]
+    rng = np.random.default_rng(9)
+    tt = rng.uniform(plan.t[0], plan.t[-1], 200)
+    ss = unit_ball_samples(rng, 200, 13, surface_fraction=1.0)
+    args = (fp.ref, Qh, Yh, sc, mask, fp.p)
+    linear, parts = remainder_split(*args, fp.A, fp.B, tt, ss)
+    assert parts.shape == (200, len(GROUPS))
+    np.testing.assert_allclose(linear + parts.sum(1), boundary_vdot(*args, tt, ss),
+                               rtol=1e-9, atol=1e-12)
+    nodes = np.repeat(plan.t, 20)
+    share, between = [], []
+    for eps in (1e-2, 1e-3):
+        for times, out in ((nodes, share), (tt, between)):
+            lin, rem = remainder_split(fp.ref, eps**2 * Qh, eps**2 * Yh, sc, mask, fp.p, fp.A,
+                                       fp.B, times, ss[:len(times)])
+            out.append(np.abs(rem.sum(1)).max() / np.abs(lin).max())
+    assert share[1] < 0.2 * share[0]
+    assert between[1] > 0.5 * between[0]

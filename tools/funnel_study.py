@@ -21,7 +21,9 @@ and flights of the funnel controller on the analytic plant from the boundary in 
 direction of every node window (:func:`pdgsim.studies.funnel_decay.decay_flights`: started at the worst
 time and up to 0.3 s before it; with ``--set control.rate_limits=true`` the controller applies
 the (3.17) limiter and the flights count the updates it changed); it prints the largest V̇ + αV
-and V̇ per node, the rate check (3.17) of the law in the funnel
+and V̇ per node with V̇ split into the linear closed loop's part and the nonlinear remainder's per
+state group (:func:`guidance.funnel.decay.remainder_split`: which channel breaks (3.43)), the
+rate check (3.17) of the law in the funnel
 (:func:`pdgsim.studies.funnel_decay.plan_rate_check`) and the largest V of each window's flight,
 ``--plots DIR`` writes ``funnel_decay.png``. Exit 0 when done (whatever the numbers say), 2 on bad input (one line).
 """
@@ -36,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from guidance.funnel.decay import GROUPS, remainder_split
 from guidance.funnel.synthesis import describe_decay, describe_rates
 from pdgsim.errors import BadInput
 from pdgsim.files.planfile import load_plan
@@ -119,10 +122,16 @@ def decay_study(args: argparse.Namespace, plan, scenario) -> int:
     print(f"  {describe_decay(dc)}")
     if rc is not None:
         print(f"  rate limits (3.17) for the law in the funnel: {describe_rates(rc)}")
-    print("  node   t (s)   max Vdot+aV   max Vdot   flight from t (s)   its max V (1 s)")
+    fp = sf.problem
+    linear, parts = remainder_split(fp.ref, sf.Q_hat, sf.Y_hat, fp.scaling, fp.mask, fp.p, fp.A,
+                                    fp.B, dc.t_worst, dc.s_worst)
+    print("  node   t (s)   max Vdot+aV   max Vdot   flight from t (s)   its max V (1 s)   "
+          "Vdot = linear + remainder of " + " / ".join(name for name, _ in GROUPS))
     for fl in flights:
-        print(f"  {fl.node:4d} {dc.t_worst[fl.node]:7.2f} {fl.vdot + dc.alpha:+13.4f} "
-              f"{fl.vdot:+10.4f} {fl.t[0]:19.2f} {fl.V.max():17.4f}")
+        i = fl.node
+        print(f"  {i:4d} {dc.t_worst[i]:7.2f} {fl.vdot + dc.alpha:+13.4f} "
+              f"{fl.vdot:+10.4f} {fl.t[0]:19.2f} {fl.V.max():17.4f}   {linear[i]:+.3f} "
+              + " ".join(f"{x:+.3f}" for x in parts[i]))
     left = [fl.node for fl in flights if fl.left]
     print(f"  flights leaving the funnel (V > 1 + {LEAVE_TOL:g}): {len(left)} / {len(flights)} "
           f"(node windows with V̇ > 0: {int(np.sum(dc.vdot > 0))})")

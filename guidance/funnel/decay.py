@@ -24,6 +24,7 @@ import numpy as np
 from guidance.dynamics import dynamics
 from guidance.funnel.lipschitz import (
     funnel_points,
+    interpolate_nodes,
     node_windows,
     sample_times,
     sphere_search,
@@ -152,6 +153,47 @@ def decay_check(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scali
     j = value.reshape(N, k).argmax(axis=1) + np.arange(N) * k  # the best seed of every node
     return DecayCheck(vdot=value[j], t_worst=t_w[j], s_worst=s_w[j], alpha=float(alpha),
                       samples=len(ts))
+
+
+#: State groups of :func:`remainder_split`: (name, rows).
+GROUPS = (("m", slice(0, 1)), ("r", slice(1, 4)), ("v", slice(4, 7)), ("Θ", slice(7, 10)),
+          ("ω", slice(10, 13)))
+
+
+def remainder_split(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
+                    scaling: Scaling, mask: np.ndarray, p: ModelParams, A: np.ndarray,
+                    B: np.ndarray, tt: np.ndarray, ss: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Which channel breaks the decay: V̇ at the funnel points split into the linear closed
+    loop's part and the nonlinear remainder's, per state group (:data:`GROUPS`).
+
+    With r = f(x̄ + η, ū + ξ) - f(x̄, ū) - A(t) η - B(t) ξ, the remainder the channels of
+    (3.40) carry (A, B interpolated between the node Jacobians, as the LMIs use them),
+
+        V̇ = [2 pᵀ (A η + B ξ) - pᵀ Q̂̇ p] + Σ_groups 2 p_gᵀ r_g,   p = Q̂⁻¹ η (scaled),
+
+    so the group whose term is positive and large is the channel whose sector bound matters.
+
+    Parameters
+    ----------
+    ref, Q_hat, Y_hat, scaling, mask, p : as :func:`boundary_vdot`
+    A, B : (N, 13, 13), (N, 13, 6) physical node Jacobians of the reference
+    tt : (M,) times;  ss : (M, 13) unit directions (e.g. ``DecayCheck.t_worst, s_worst``)
+
+    Returns
+    -------
+    (linear (M,), remainder (M, 5)) in 1/s, the columns in the order of :data:`GROUPS`
+    """
+    pts, eta_dot, _, _, q_dot = closed_loop_points(ref, Q_hat, Y_hat, scaling, mask, p, tt, ss)
+    At = interpolate_nodes(ref.t_nodes, A, tt)
+    Bt = interpolate_nodes(ref.t_nodes, B, tt)
+    lin = (np.einsum("mij,mj->mi", At, pts.eta)
+           + np.einsum("mij,mj->mi", Bt, pts.xi)) / scaling.sx
+    g = pts.p_eta_h
+    linear = 2.0 * np.einsum("mi,mi->m", g, lin) - np.einsum("mi,mij,mj->m", g, q_dot, g)
+    r = eta_dot - lin
+    return linear, np.column_stack([2.0 * np.einsum("mi,mi->m", g[:, sl], r[:, sl])
+                                    for _, sl in GROUPS])
 
 
 def boundary_state(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scaling: Scaling,
