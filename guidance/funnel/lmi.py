@@ -256,6 +256,42 @@ class _Builder:
         )
 
 
+def _rate_block(C: np.ndarray, Qe: np.ndarray | None = None) -> np.ndarray:
+    """svec of [0, C; Cᵀ, Qe] for stacks C (K, r, n), Qe (K, n, n): a rate block's terms."""
+    K, rr, n = C.shape
+    M = np.zeros((K, rr + n, rr + n))
+    M[:, :rr, rr:] = C
+    M[:, rr:, :rr] = np.swapaxes(C, -1, -2)
+    if Qe is not None:
+        M[:, rr:, rr:] = Qe
+    return svec(M)
+
+
+@dataclass(frozen=True)
+class RateBounds:
+    """Bounds on the command rate of the law δu = K δx in the funnel, the rate limits (3.17).
+
+    With p = Q̂⁻¹ δx̂ on the funnel (pᵀ Q̂ p ≤ 1) and the linear closed loop, the law's command
+    moves at δû̇ = M p, M = Ŷ̇ + K̂ (Â Q̂ + B̂ Ŷ - Q̂̇) (Q̂, Ŷ linear between nodes). With K̂ frozen at
+    ``K_bar`` (a previous solve's gain) M is linear in (Q̂, Ŷ), and ‖E M p‖ ≤ ρ on the whole
+    ellipsoid is the LMI [I, E M / ρ; (E M / ρ)ᵀ, Q̂] ⪰ 0, imposed at both ends of every interval
+    with that interval's Q̂̇, Ŷ̇. The channels' part of δẋ and the gain's change are not in it:
+    the sampled rate check (:mod:`guidance.funnel.rates`) is the evidence.
+
+    Attributes
+    ----------
+    rows : per rate, (r, nu) rows E on the scaled active inputs (physical rate = E û̇, e.g. the
+        F_z row times its scale for the throttle rate, the F_x, F_y rows for the gimbal rate)
+    rho : per rate, (N-1, 2) bound ρ at the (start, end) node of each interval: the limit less
+        the reference's own rate
+    K_bar : (N, nu, 13) scaled gain K̂ = Ŷ Q̂⁻¹ the LMIs are linearised about
+    """
+
+    rows: tuple
+    rho: tuple
+    K_bar: np.ndarray
+
+
 class FunnelSDP:
     """The SDP (3.77) / (3.82) / (3.86) for one reference, built once, solved many times.
 
@@ -276,13 +312,14 @@ class FunnelSDP:
         larger one so that a solve at a looser tolerance still passes the certificate
     speed_bound : (N, 3, 3) scaled bounds Ŝ_i of the velocity block, Q̂_vv,i ⪯ Ŝ_i (the speed
         limit, :func:`guidance.funnel.feasible.speed_bounds`), or None
+    rate_bounds : the command-rate bounds (3.17) of the law, :class:`RateBounds`, or None
     """
 
     def __init__(self, t, A, B, R_max, mult: Multipliers | None, alpha: float,
                  objective: str = "original", w_q0: float = 1.0, w_q: float = 15.0,
                  disturbance: np.ndarray | None = None, lambda_w: float = 0.01,
                  margin: float = 1e-6, speed_bound: np.ndarray | None = None,
-                 invariance_margin: float | None = None):
+                 invariance_margin: float | None = None, rate_bounds: RateBounds | None = None):
         t = np.asarray(t, float)
         self.t = t
         self.N = N = len(t)
@@ -455,6 +492,36 @@ class FunnelSDP:
             for i in range(N):
                 st = bs.block(6, svec(self.bound_scale * speed_bound[i]))
                 bs.terms(st + np.arange(6)[None, :], self.q_idx[i][:, None], svec(QBv))
+        # ---- command rates (3.17) of the law at both ends of every interval (RateBounds)
+        rate_sizes = []
+        if rate_bounds is not None:
+            Kb = rate_bounds.K_bar
+            for E, rho in zip(rate_bounds.rows, rate_bounds.rho):
+                rr = E.shape[0]
+                sr = rr + n
+                Tr = sr * (sr + 1) // 2
+                for j in range(J):
+                    i_, k_ = j, j + 1
+                    for end, e in enumerate((i_, k_)):
+                        # C = E [Ŷ̇ + K̄_e (Â_e Q̂_e + B̂_e Ŷ_e - Q̂̇)] / ρ, M = [I, C; Cᵀ, Q̂_e] ⪰ 0
+                        Es = E / rho[j, end]
+                        EK = Es @ Kb[e]  # (rr, n)
+                        M0 = np.zeros((sr, sr))
+                        M0[:rr, :rr] = np.eye(rr)
+                        st = bs.block(Tr, svec(M0 - 100.0 * margin * np.eye(sr)))
+                        rows = st + np.arange(Tr)[None, :]
+                        cq_e = _rate_block(np.einsum("ra,ab,kbc->krc", EK, A[e], QB), QB)
+                        cq_dot = _rate_block(np.einsum("ra,kab->krb", EK, QB)) / dt[j]
+                        cy_e = _rate_block(np.einsum("ra,ab,kbc->krc", EK, B[e], YB))
+                        cy_dot = _rate_block(np.einsum("ra,kab->krb", Es, YB)) / dt[j]
+                        # s = b - A z: A = -svec(coefficient of z in M)
+                        bs.terms(rows, self.q_idx[e][:, None], -cq_e)
+                        bs.terms(rows, self.q_idx[k_][:, None], cq_dot)
+                        bs.terms(rows, self.q_idx[i_][:, None], -cq_dot)
+                        bs.terms(rows, self.y_idx[e][:, None], -cy_e)
+                        bs.terms(rows, self.y_idx[k_][:, None], -cy_dot)
+                        bs.terms(rows, self.y_idx[i_][:, None], cy_dot)
+                        rate_sizes.append(sr)
         # ---- log det Q_1: [Q1 Z; Zᵀ diag Z] ⪰ 0
         s2 = 2 * n
         T2 = s2 * (s2 + 1) // 2
@@ -520,6 +587,7 @@ class FunnelSDP:
         cones = [clarabel.PSDTriangleConeT(s)] * (3 * J)
         cones += [clarabel.PSDTriangleConeT(n)] * N + [clarabel.PSDTriangleConeT(su)] * N
         cones += [clarabel.PSDTriangleConeT(3)] * n_speed
+        cones += [clarabel.PSDTriangleConeT(sr) for sr in rate_sizes]
         cones += [clarabel.PSDTriangleConeT(s2)]
         if self.lam_idx is not None:
             cones += [clarabel.PSDTriangleConeT(n)] * (N - 1)
@@ -528,7 +596,7 @@ class FunnelSDP:
         if self.n_lin:
             cones += [clarabel.NonnegativeConeT(self.n_lin)]
         self.cones = cones
-        self.psd_sizes = [s] * (3 * J) + [n] * N + [su] * N + [3] * n_speed + [s2] + (
+        self.psd_sizes = [s] * (3 * J) + [n] * N + [su] * N + [3] * n_speed + rate_sizes + [s2] + (
             [n] * (N - 1) if self.lam_idx is not None else [])
         self.Tq = Tq
         self.direct_method = "faer"

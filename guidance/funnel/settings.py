@@ -24,7 +24,7 @@ MULTIPLIERS = MULTIPLIER_KINDS
 #: Accepted values of :attr:`FunnelSettings.validity`.
 VALIDITY = ("decay", "lipschitz")
 #: Accepted values of :attr:`FunnelSettings.rate_limits`.
-RATE_LIMITS = ("check", "scale")
+RATE_LIMITS = ("check", "scale", "lmi")
 
 
 @dataclass(frozen=True)

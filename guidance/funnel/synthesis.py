@@ -48,7 +48,13 @@ from guidance.funnel.certificate import Certificate, check_certificate, lmi_matr
 from guidance.funnel.decay import DecayCheck, decay_check
 from guidance.funnel.feasible import feasible_ellipsoids, speed_bounds
 from guidance.funnel.lipschitz import estimate_gamma
-from guidance.funnel.lmi import FunnelInfeasible, FunnelSDP, FunnelSolveFailed, SDPSolution
+from guidance.funnel.lmi import (
+    FunnelInfeasible,
+    FunnelSDP,
+    FunnelSolveFailed,
+    RateBounds,
+    SDPSolution,
+)
 from guidance.funnel.multipliers import Multipliers, make_multipliers
 from guidance.funnel.rates import RateCheck, rate_check, rate_scale
 from guidance.funnel.reference import DenseReference, dense_reference
@@ -149,6 +155,8 @@ class FunnelResult:
 #: γ' = 1.02 √(γ γ_post) lies 1.02² - 1 ≈ 4 % above the γ re-sampled on its funnel, so it is
 #: reached from the valid side.
 GAMMA_STEP_MARGIN = 1.02
+#: Most SDP solves of ``rate_limits = "lmi"`` (each linearised about the last funnel's gain).
+RATE_LMI_ITERATIONS = 3
 #: Target of the rate scaling on the search's samples (the fresh check has 4x as many, and a
 #: sampled maximum is a lower bound).
 RATE_TARGET = 0.97
@@ -222,6 +230,42 @@ class FunnelProblem:
     mult: Multipliers
     ref: DenseReference
     p: ModelParams
+
+
+def rate_bounds(fp: FunnelProblem, t: np.ndarray, u_ref: np.ndarray, constraints: Constraints,
+                sol: SDPSolution) -> RateBounds | None:
+    """The rate limits (3.17) of the law in the funnel as :class:`RateBounds` about the gain of
+    ``sol``: |Ḟ_z| ≤ Ḟ_max - |ū̇_z| and ||Ḟ_xy|| ≤ δ̇_max (F̄_z - δF_z,max) - ||ū̇_xy|| at both
+    ends of every interval (ū̇ the reference's FOH rate on it, δF_z,max = √R_max,zz the largest
+    thrust deviation the input bound (3.62) allows); None without rate limits or thrust inputs.
+    """
+    active = list(np.flatnonzero(fp.mask))
+    if not all(k in active for k in (0, 1, 2)):
+        return None
+    su = fp.scaling.su[fp.mask]
+    nu = len(active)
+    ix, iy, iz = (active.index(k) for k in (0, 1, 2))
+    udot = np.diff(u_ref, axis=0) / np.diff(t)[:, None]  # (N-1, 6)
+    rows, rho = [], []
+    if constraints.throttle_rate_max is not None:
+        E = np.zeros((1, nu))
+        E[0, iz] = su[iz]
+        r = constraints.throttle_rate_max - np.abs(udot[:, 2])
+        rows.append(E)
+        rho.append(np.column_stack([r, r]))
+    if constraints.gimbal_rate_max_deg is not None:
+        E = np.zeros((2, nu))
+        E[0, ix], E[1, iy] = su[ix], su[iy]
+        fz = u_ref[:, 2] - np.sqrt(np.maximum(fp.r_max[:, 2, 2], 0.0))
+        rate = math.radians(constraints.gimbal_rate_max_deg)
+        uxy = np.linalg.norm(udot[:, :2], axis=1)
+        rows.append(E)
+        rho.append(np.column_stack([rate * fz[:-1] - uxy, rate * fz[1:] - uxy]))
+    if not rows:
+        return None
+    rho = [np.maximum(r, 1e-9) for r in rho]
+    K_bar = np.linalg.solve(sol.Q, np.swapaxes(sol.Y, -1, -2)).swapaxes(-1, -2)
+    return RateBounds(rows=tuple(rows), rho=tuple(rho), K_bar=K_bar)
 
 
 def funnel_problem(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Vehicle,
@@ -477,6 +521,32 @@ def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Ve
             gamma, c_used = gamma_c, c_c
     solves.discard()  # the search's solves started in advance and not used
     beta = 1.0
+    rate_lmi = 0
+    if (rcheck is not None and not rcheck.holds and s.rate_limits == "lmi"
+            and s.max_iterations > 0 and s.variant != "robust"):
+        # (3.17) in the SDP: the law's command rate bounded by LMIs about the last gain
+        tr = time.perf_counter()
+        for rate_lmi in range(1, RATE_LMI_ITERATIONS + 1):
+            bounds = rate_bounds(fp, t, u_ref, constraints, final)
+            say(f"funnel: rate limits (3.17) as LMIs about the funnel's gain (pass {rate_lmi}),"
+                " solving SDP ...")
+            rsdp = FunnelSDP(t, Ah, Bh, Rh, cert_mult, s.alpha, objective=objective,
+                             w_q0=s.w_q0, w_q=s.w_q, margin=s.lmi_margin, speed_bound=v_bound,
+                             rate_bounds=bounds)
+            try:
+                sol_r = rsdp.solve(gamma, Qmax_h, solver="clarabel", tol=s.search_tol,
+                                   refinement=SEARCH_REFINEMENT)
+            except (FunnelSolveFailed, FunnelInfeasible) as exc:
+                say(f"funnel: rate LMIs: {exc}; keeping the funnel before")
+                break
+            timings["sdp_rate_s"] = timings.get("sdp_rate_s", 0.0) + sol_r.solve_time_s
+            record(len(rows), sol_r, fill_ratio(sol_r.Q[0], Qb[0]), gamma, 0.0)
+            final_sdp, full_accuracy = rsdp, False
+            final, cert = certified(sol_r, gamma)
+            decay, rcheck = fresh_checks(final)
+            if rcheck.holds:
+                break
+        timings["rate_lmi_s"] = time.perf_counter() - tr
     if (rcheck is not None and not rcheck.holds and s.rate_limits == "scale"
             and s.max_iterations > 0):
         # (3.17) for the law in the funnel: the largest β (Q, Y) inside which it keeps them
@@ -522,6 +592,8 @@ def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Ve
         validity = "lipschitz"
     if beta < 1.0:
         validity += f", scaled by beta = {beta:.4g} for the rate limits (3.17)"
+    if rate_lmi:
+        validity += f", rate limits (3.17) as LMIs ({rate_lmi} pass{'es' if rate_lmi > 1 else ''})"
     return FunnelResult(
         Q=Q, Y=Y, K=K, alpha=s.alpha, gamma=gamma, Q_max=q_max, R_max=r_max, iterations=rows,
         converged=converged, gamma_valid=valid, certificate=cert, gamma_posterior=post,
