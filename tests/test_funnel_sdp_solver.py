@@ -142,3 +142,38 @@ def test_a_set_stop_event_ends_the_solve():
     with pytest.raises(FunnelSolveFailed, match="CallbackTerminated after [01] it"):
         sdp.solve(gamma, qb, stop=stop)
     assert sdp.solve(gamma, qb, stop=threading.Event()).status == "Solved"
+
+
+def test_rate_lmis_bound_the_linear_command_rate_on_the_ellipsoid(small_case):
+    """The rate LMIs of ``RateBounds``: at both ends of every interval of the solved SDP, the
+    command rate of the linear closed loop about the frozen gain, E [Ŷ̇ + K̄ (Â Q̂ + B̂ Ŷ - Q̂̇)] p,
+    is within ρ for p on the ellipsoid pᵀ Q̂ p = 1: its maximum, computed directly as
+    √λ_max(E M Q̂⁻¹ Mᵀ Eᵀ), does not exceed ρ (and some bound is active)."""
+    from guidance.funnel.synthesis import funnel_problem, rate_bounds, scaled_gain
+    from pdgsim.funnelplan import funnel_settings
+
+    scenario, plan, res = small_case
+    fp = funnel_problem(plan.t, plan.x, plan.u, scenario.vehicle, scenario.environment,
+                        scenario.constraints, funnel_settings(scenario))
+    sc = fp.scaling
+    prev = type("S", (), {})()
+    prev.Q, prev.Y = sc.q_to_scaled(plan.Q), sc.y_to_scaled(plan.Y)[:, fp.mask]
+    bounds = rate_bounds(fp, plan.t, plan.u, scenario.constraints, scaled_gain(prev))
+    assert bounds is not None and len(bounds.rows) == 2
+    sdp = FunnelSDP(plan.t, fp.Ah, fp.Bh, fp.Rh, None, 0.05, margin=1e-7,
+                    speed_bound=fp.v_bound, rate_bounds=bounds)
+    sol = sdp.solve(np.zeros((len(plan.t), 1)), fp.Qmax_h)
+    assert sol.status in ("Solved", "AlmostSolved")
+    dt = np.diff(plan.t)
+    worst = 0.0
+    for E, rho in zip(bounds.rows, bounds.rho):
+        for j in range(len(dt)):
+            qd = (sol.Q[j + 1] - sol.Q[j]) / dt[j]
+            yd = (sol.Y[j + 1] - sol.Y[j]) / dt[j]
+            for end, e in enumerate((j, j + 1)):
+                M = yd + bounds.K_bar[e] @ (fp.Ah[e] @ sol.Q[e] + fp.Bh[e] @ sol.Y[e] - qd)
+                C = E @ M
+                peak = np.sqrt(np.linalg.eigvalsh(C @ np.linalg.solve(sol.Q[e], C.T))[-1])
+                assert peak <= rho[j, end] * (1 + 1e-5), (j, end, peak, rho[j, end])
+                worst = max(worst, peak / rho[j, end])
+    assert worst > 0.5  # the rate bounds shape the funnel: some are (nearly) active

@@ -256,3 +256,20 @@ def test_one_thread_gives_the_same_funnel(small_case):
     assert [(r.iteration, r.status, r.solver_iterations) for r in res.iterations] == [
         (r.iteration, r.status, r.solver_iterations) for r in ref.iterations]
     assert res.decay.worst_decay == ref.decay.worst_decay
+
+
+def test_rate_lmis_keep_the_rate_limits_with_a_larger_entry_than_scaling(small_case):
+    """``funnel.rate_limits = "lmi"``: the law's command rate (3.17) in the SDP, about the last
+    funnel's gain, then the scaling for what is left. The funnel carries both certificates, its
+    law keeps (3.17) at the fresh sampled points (an independent stream), and its entry is larger
+    in every component than that of the scaling alone (``"scale"``)."""
+    _scenario, plan, _ref = small_case
+    lmi = synthesize_for_plan(plan, load_scenario(SCENARIO, [*SMALL, 'funnel.rate_limits="lmi"']),
+                              verbose=False)
+    assert lmi.invariant and lmi.certificate.passed and lmi.decay.worst_decay <= 0.0
+    assert lmi.rates is not None and lmi.rates.holds
+    assert "as LMIs" in lmi.validity
+    scale = synthesize_for_plan(plan, load_scenario(SCENARIO, [*SMALL,
+                                                               'funnel.rate_limits="scale"']),
+                                verbose=False)
+    assert np.all(lmi.entry_projection()[1:] > scale.entry_projection()[1:])

@@ -70,7 +70,12 @@ class FunnelSettings:
         which the law's command keeps them at the sampled points (the same gain and LMI
         certificate; a rate limiter never acts inside it, so the guarantee holds on rate-limited
         actuators). On the thesis case the law exceeds (3.17) near t_f by up to 4.8x (N = 30),
-        and "scale" leaves β ≈ 0.006 at N = 5 (entry x 0.075).
+        and "scale" leaves β ≈ 0.006 at N = 5 (entry x 0.075), β = 0.005 at N = 30 (x 0.071).
+        ``"lmi"``: the law's command rate in the SDP (:class:`guidance.funnel.lmi.RateBounds`,
+        LMIs about the last funnel's gain, up to 4 passes about the mean of the gains), then the
+        "scale" step for what the passes leave; thesis case at N = 30: rates 2.9x / 4.8x →
+        0.96x / 1.07x in 4 passes, β = 0.64, entry r 23 %, v 33 %, Θ 46 %, ω 52 % of (4.4)
+        with (3.17) kept at the sampled points, 168 s.
     alpha : float
         Decay rate α of eq. (3.43).
     kappa_tol : float

@@ -28,7 +28,11 @@
    (:mod:`guidance.funnel.rates`); with ``settings.rate_limits = "scale"`` the funnel is
    scaled to β (Q, Y), the same gain and LMI certificate, until the law keeps them, and checked
    again (certificate, decay, rates): a rate limiter then never acts inside it. On the thesis
-   case that needs β ≈ 0.006 at N = 5 (entry × 0.075), so it is not the default.
+   case that needs β ≈ 0.006 at N = 5 (entry × 0.075), so it is not the default. With
+   ``settings.rate_limits = "lmi"`` the command rate enters the SDP first (:func:`rate_bounds`:
+   the LMIs of :class:`guidance.funnel.lmi.RateBounds` about the funnel's gain, re-solved about
+   the mean of the last gains while the sampled check finds (3.17) exceeded, at most
+   ``RATE_LMI_ITERATIONS`` passes), then the scaling takes what is left.
 """
 
 from __future__ import annotations
@@ -156,7 +160,10 @@ class FunnelResult:
 #: reached from the valid side.
 GAMMA_STEP_MARGIN = 1.02
 #: Most SDP solves of ``rate_limits = "lmi"`` (each linearised about the last funnel's gain).
-RATE_LMI_ITERATIONS = 3
+RATE_LMI_ITERATIONS = 4
+#: Share of the rate room (limit less the reference's rate) the rate LMIs give the linear closed
+#: loop: the rest is for the channels and the gain's change from the linearisation point.
+RATE_LMI_MARGIN = 0.8
 #: Target of the rate scaling on the search's samples (the fresh check has 4x as many, and a
 #: sampled maximum is a lower bound).
 RATE_TARGET = 0.97
@@ -232,12 +239,18 @@ class FunnelProblem:
     p: ModelParams
 
 
+def scaled_gain(sol: SDPSolution) -> np.ndarray:
+    """K̂ = Ŷ Q̂⁻¹ of a scaled solution, (N, nu, 13)."""
+    return np.linalg.solve(sol.Q, np.swapaxes(sol.Y, -1, -2)).swapaxes(-1, -2)
+
+
 def rate_bounds(fp: FunnelProblem, t: np.ndarray, u_ref: np.ndarray, constraints: Constraints,
-                sol: SDPSolution) -> RateBounds | None:
+                K_bar: np.ndarray) -> RateBounds | None:
     """The rate limits (3.17) of the law in the funnel as :class:`RateBounds` about the gain of
     ``sol``: |Ḟ_z| ≤ Ḟ_max - |ū̇_z| and ||Ḟ_xy|| ≤ δ̇_max (F̄_z - δF_z,max) - ||ū̇_xy|| at both
     ends of every interval (ū̇ the reference's FOH rate on it, δF_z,max = √R_max,zz the largest
-    thrust deviation the input bound (3.62) allows); None without rate limits or thrust inputs.
+    thrust deviation the input bound (3.62) allows), linearised about the scaled gain ``K_bar``;
+    None without rate limits or thrust inputs.
     """
     active = list(np.flatnonzero(fp.mask))
     if not all(k in active for k in (0, 1, 2)):
@@ -263,8 +276,7 @@ def rate_bounds(fp: FunnelProblem, t: np.ndarray, u_ref: np.ndarray, constraints
         rho.append(np.column_stack([rate * fz[:-1] - uxy, rate * fz[1:] - uxy]))
     if not rows:
         return None
-    rho = [np.maximum(r, 1e-9) for r in rho]
-    K_bar = np.linalg.solve(sol.Q, np.swapaxes(sol.Y, -1, -2)).swapaxes(-1, -2)
+    rho = [np.maximum(RATE_LMI_MARGIN * r, 1e-9) for r in rho]
     return RateBounds(rows=tuple(rows), rho=tuple(rho), K_bar=K_bar)
 
 
@@ -526,8 +538,9 @@ def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Ve
             and s.max_iterations > 0 and s.variant != "robust"):
         # (3.17) in the SDP: the law's command rate bounded by LMIs about the last gain
         tr = time.perf_counter()
+        K_bar = scaled_gain(final)
         for rate_lmi in range(1, RATE_LMI_ITERATIONS + 1):
-            bounds = rate_bounds(fp, t, u_ref, constraints, final)
+            bounds = rate_bounds(fp, t, u_ref, constraints, K_bar)
             say(f"funnel: rate limits (3.17) as LMIs about the funnel's gain (pass {rate_lmi}),"
                 " solving SDP ...")
             rsdp = FunnelSDP(t, Ah, Bh, Rh, cert_mult, s.alpha, objective=objective,
@@ -546,9 +559,12 @@ def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Ve
             decay, rcheck = fresh_checks(final)
             if rcheck.holds:
                 break
+            # the next pass about the mean of the gains (the plain step oscillates)
+            K_bar = 0.5 * (K_bar + scaled_gain(final))
         timings["rate_lmi_s"] = time.perf_counter() - tr
-    if (rcheck is not None and not rcheck.holds and s.rate_limits == "scale"
+    if (rcheck is not None and not rcheck.holds and s.rate_limits in ("scale", "lmi")
             and s.max_iterations > 0):
+        # "lmi": what the passes leave of the excess, by the scaling
         # (3.17) for the law in the funnel: the largest β (Q, Y) inside which it keeps them
         tr = time.perf_counter()
 
