@@ -104,21 +104,26 @@ def test_linear_only_funnel_is_left_where_the_check_finds_vdot_positive(small_ca
     assert max(fl.V.max() for fl in flights) > 1.01
 
 
+def _funnel_samples(small_case, seed: int, count: int, surface_fraction: float):
+    """(plan, funnel problem, scaled Q̂, Ŷ of the plan's funnel, times, unit-ball points)."""
+    from guidance.funnel.lipschitz import unit_ball_samples
+    from pdgsim.studies.funnel_decay import scaled_funnel
+
+    scenario, plan, _ = small_case
+    sf = scaled_funnel(scenario, plan)
+    rng = np.random.default_rng(seed)
+    tt = rng.uniform(plan.t[0], plan.t[-1], count)
+    ss = unit_ball_samples(rng, count, 13, surface_fraction=surface_fraction)
+    return plan, sf.problem, sf.Q_hat, sf.Y_hat, tt, ss
+
+
 def test_funnel_points_in_chunks_are_the_points_of_one_batch(small_case, monkeypatch):
     """``funnel_points`` evaluates its samples in chunks (``POINT_CHUNK``): every point is the
     one a single batch gives, bit for bit, and V = |s|² on each."""
     from guidance.funnel import lipschitz
-    from guidance.funnel.synthesis import funnel_problem
-    from pdgsim.funnelplan import funnel_settings
 
-    scenario, plan, _ = small_case
-    fp = funnel_problem(plan.t, plan.x, plan.u, scenario.vehicle, scenario.environment,
-                        scenario.constraints, funnel_settings(scenario))
+    _plan, fp, Qh, Yh, tt, ss = _funnel_samples(small_case, 5, 1000, 0.8)
     sc, mask = fp.scaling, fp.mask
-    Qh, Yh = sc.q_to_scaled(plan.Q), sc.y_to_scaled(plan.Y)[:, mask]
-    rng = np.random.default_rng(5)
-    tt = rng.uniform(plan.t[0], plan.t[-1], 1000)
-    ss = lipschitz.unit_ball_samples(rng, 1000, 13)
     monkeypatch.setattr(lipschitz, "POINT_CHUNK", 10_000)
     whole = lipschitz.funnel_points(fp.ref, Qh, Yh, sc, mask, tt, ss)
     monkeypatch.setattr(lipschitz, "POINT_CHUNK", 64)
@@ -189,17 +194,9 @@ def test_remainder_split_adds_up_and_vanishes_to_second_order(small_case):
     nonlinear model). Between nodes the LMIs' interpolated A(t), B(t) differ from the Jacobians
     at x̄(t), so part of r is linear in η there and its share does not shrink."""
     from guidance.funnel.decay import GROUPS, remainder_split
-    from guidance.funnel.lipschitz import unit_ball_samples
-    from guidance.funnel.synthesis import funnel_problem
 
-    scenario, plan, _ = small_case
-    fp = funnel_problem(plan.t, plan.x, plan.u, scenario.vehicle, scenario.environment,
-                        scenario.constraints, funnel_settings(scenario))
+    plan, fp, Qh, Yh, tt, ss = _funnel_samples(small_case, 9, 200, 1.0)
     sc, mask = fp.scaling, fp.mask
-    Qh, Yh = sc.q_to_scaled(plan.Q), sc.y_to_scaled(plan.Y)[:, mask]
-    rng = np.random.default_rng(9)
-    tt = rng.uniform(plan.t[0], plan.t[-1], 200)
-    ss = unit_ball_samples(rng, 200, 13, surface_fraction=1.0)
     args = (fp.ref, Qh, Yh, sc, mask, fp.p)
     linear, parts = remainder_split(*args, fp.A, fp.B, tt, ss)
     assert parts.shape == (200, len(GROUPS))
