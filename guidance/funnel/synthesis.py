@@ -246,11 +246,11 @@ def scaled_gain(sol: SDPSolution) -> np.ndarray:
 
 def rate_bounds(fp: FunnelProblem, t: np.ndarray, u_ref: np.ndarray, constraints: Constraints,
                 K_bar: np.ndarray) -> RateBounds | None:
-    """The rate limits (3.17) of the law in the funnel as :class:`RateBounds` about the gain of
-    ``sol``: |Ḟ_z| ≤ Ḟ_max - |ū̇_z| and ||Ḟ_xy|| ≤ δ̇_max (F̄_z - δF_z,max) - ||ū̇_xy|| at both
+    """The rate limits (3.17) of the law in the funnel as :class:`RateBounds`:
+    |Ḟ_z| ≤ Ḟ_max - |ū̇_z| and ||Ḟ_xy|| ≤ δ̇_max (F̄_z - δF_z,max) - ||ū̇_xy|| at both
     ends of every interval (ū̇ the reference's FOH rate on it, δF_z,max = √R_max,zz the largest
-    thrust deviation the input bound (3.62) allows), linearised about the scaled gain ``K_bar``;
-    None without rate limits or thrust inputs.
+    thrust deviation the input bound (3.62) allows), each given ``RATE_LMI_MARGIN`` of its room,
+    linearised about the scaled gain ``K_bar``; None without rate limits or thrust inputs.
     """
     active = list(np.flatnonzero(fp.mask))
     if not all(k in active for k in (0, 1, 2)):
@@ -541,6 +541,9 @@ def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Ve
         K_bar = scaled_gain(final)
         for rate_lmi in range(1, RATE_LMI_ITERATIONS + 1):
             bounds = rate_bounds(fp, t, u_ref, constraints, K_bar)
+            if bounds is None:  # no thrust inputs or no rate limits to bound
+                rate_lmi -= 1
+                break
             say(f"funnel: rate limits (3.17) as LMIs about the funnel's gain (pass {rate_lmi}),"
                 " solving SDP ...")
             rsdp = FunnelSDP(t, Ah, Bh, Rh, cert_mult, s.alpha, objective=objective,
@@ -554,9 +557,15 @@ def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Ve
                 break
             timings["sdp_rate_s"] = timings.get("sdp_rate_s", 0.0) + sol_r.solve_time_s
             record(len(rows), sol_r, fill_ratio(sol_r.Q[0], Qb[0]), gamma, 0.0)
+            before = (final, cert, decay, rcheck, final_sdp, full_accuracy)
             final_sdp, full_accuracy = rsdp, False
             final, cert = certified(sol_r, gamma)
             decay, rcheck = fresh_checks(final)
+            if not (cert.passed and decay.worst_decay <= 0.0):
+                say("funnel: rate LMIs: the funnel misses a certificate; keeping the one before")
+                final, cert, decay, rcheck, final_sdp, full_accuracy = before
+                rate_lmi -= 1
+                break
             if rcheck.holds:
                 break
             # the next pass about the mean of the gains (the plain step oscillates)
