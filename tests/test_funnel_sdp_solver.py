@@ -149,14 +149,13 @@ def test_rate_lmis_bound_the_linear_command_rate_on_the_ellipsoid(small_case):
     command rate of the linear closed loop about the frozen gain, E [Ŷ̇ + K̄ (Â Q̂ + B̂ Ŷ - Q̂̇)] p,
     is within ρ for p on the ellipsoid pᵀ Q̂ p = 1: its maximum, computed directly as
     √λ_max(E M Q̂⁻¹ Mᵀ Eᵀ), does not exceed ρ (and some bound is active)."""
-    from guidance.funnel.synthesis import rate_bounds
+    from guidance.funnel.synthesis import gain, rate_bounds
     from pdgsim.studies.funnel_decay import scaled_funnel
 
     scenario, plan, _ = small_case
     sf = scaled_funnel(scenario, plan)
     fp = sf.problem
-    K_bar = np.linalg.solve(sf.Q_hat, np.swapaxes(sf.Y_hat, -1, -2)).swapaxes(-1, -2)
-    bounds = rate_bounds(fp, plan.t, plan.u, scenario.constraints, K_bar)
+    bounds = rate_bounds(fp, plan.t, plan.u, scenario.constraints, gain(sf.Q_hat, sf.Y_hat))
     assert bounds is not None and len(bounds.rows) == 2
     sdp = FunnelSDP(plan.t, fp.Ah, fp.Bh, fp.Rh, None, 0.05, margin=1e-7,
                     speed_bound=fp.v_bound, rate_bounds=bounds)

@@ -59,8 +59,8 @@ def overrides_of(family: str, seed: int, i: int, gimbal: float | None,
     rng = np.random.default_rng([seed, i])
     cone = [f"constraints.gimbal_max_deg={float(gimbal)}"] if gimbal is not None else []
     if certify:
-        return feasible_initial_condition(family, rng, SCENARIOS / f"{FAMILY_SCENARIO[family]}.toml",
-                                          cone + list(extra))
+        path = SCENARIOS / f"{FAMILY_SCENARIO[family]}.toml"
+        return feasible_initial_condition(family, rng, path, cone + list(extra))
     return random_initial_condition(family, rng) + cone + list(extra), 0
 
 
@@ -142,8 +142,8 @@ def summarise(label: str, records: list[dict], scenario_file: Path) -> str:
         lines.append("  time ms     " + _percentiles([1e3 * r["time_s"] for r in records]))
         nfb = sum(r.get("fallback", False) for r in records)
         if nfb:
-            lines.append(f"  fallbacks (planner.fallback_iterations, fallback_time_factor) used on {nfb}, "
-                         f"converged on {sum(r['ok'] for r in records if r.get('fallback'))}")
+            lines.append("  fallbacks (planner.fallback_iterations, fallback_time_factor) used "
+                         f"on {nfb}, converged on {sum(r['ok'] for r in records if r.get('fallback'))}")
         lines.append("  rejected steps per plan  "
                      + _percentiles([r["rejected"] for r in records]))
         hist = np.bincount([r["iterations"] for r in records])

@@ -24,8 +24,8 @@ import numpy as np
 from guidance.dynamics import dynamics
 from guidance.funnel.lipschitz import (
     funnel_points,
-    interpolate_nodes,
     node_windows,
+    remainder,
     sample_times,
     sphere_search,
 )
@@ -41,7 +41,8 @@ class DecayCheck:
     Attributes
     ----------
     vdot : (N,) largest V̇ found on the boundary in each node's window (invariance: ≤ 0)
-    t_worst : (N,) time of it;  s_worst : (N, 13) its unit direction, η = F(t) s scaled (:func:`funnel_points`)
+    t_worst : (N,) time of it;  s_worst : (N, 13) its unit direction, η = F(t) s scaled
+    (:func:`~guidance.funnel.lipschitz.funnel_points`)
     alpha : decay rate of (3.43);  samples : sample count (before the local search)
     """
 
@@ -70,9 +71,10 @@ class DecayCheck:
 def closed_loop_points(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
                        scaling: Scaling, mask: np.ndarray, p: ModelParams, tt: np.ndarray,
                        ss: np.ndarray):
-    """The funnel points η = F(t) s (:func:`~guidance.funnel.lipschitz.funnel_points`) at times ``tt`` and, on the nonlinear model under the
-    law u = ū + K(t)(x − x̄), their scaled error rate η̂̇; with the interval index k of every
-    time, its length Δt (M, 1, 1) and Q̂̇ of the interval (Q̂ linear between nodes).
+    """The funnel points η = F(t) s (:func:`~guidance.funnel.lipschitz.funnel_points`) at times
+    ``tt`` and, on the nonlinear model under the law u = ū + K(t)(x − x̄), their scaled error
+    rate η̂̇; with the interval index k of every time, its length Δt (M, 1, 1) and Q̂̇ of the
+    interval (Q̂ linear between nodes).
 
     Returns
     -------
@@ -185,13 +187,10 @@ def remainder_split(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray,
     (linear (M,), remainder (M, 5)) in 1/s, the columns in the order of :data:`GROUPS`
     """
     pts, eta_dot, _, _, q_dot = closed_loop_points(ref, Q_hat, Y_hat, scaling, mask, p, tt, ss)
-    At = interpolate_nodes(ref.t_nodes, A, tt)
-    Bt = interpolate_nodes(ref.t_nodes, B, tt)
-    lin = (np.einsum("mij,mj->mi", At, pts.eta)
-           + np.einsum("mij,mj->mi", Bt, pts.xi)) / scaling.sx
+    r = remainder(ref, A, B, p, tt, pts.eta, pts.xi) / scaling.sx
     g = pts.p_eta_h
-    linear = 2.0 * np.einsum("mi,mi->m", g, lin) - np.einsum("mi,mij,mj->m", g, q_dot, g)
-    r = eta_dot - lin
+    linear = (2.0 * np.einsum("mi,mi->m", g, eta_dot - r)
+              - np.einsum("mi,mij,mj->m", g, q_dot, g))
     return linear, np.column_stack([2.0 * np.einsum("mi,mi->m", g[:, sl], r[:, sl])
                                     for _, sl in GROUPS])
 

@@ -205,8 +205,12 @@ def physical_funnel(sol: SDPSolution, scaling: Scaling,
     Q = 0.5 * (Q + np.swapaxes(Q, -1, -2))
     Y = np.zeros((Q.shape[0], 6, Q.shape[1]))
     Y[:, mask] = sol.Y * scaling.su[mask][:, None] * scaling.sx[None, :]
-    K = np.linalg.solve(Q, np.swapaxes(Y, -1, -2)).swapaxes(-1, -2)  # Y Q⁻¹ (Q symmetric)
-    return Q, Y, K
+    return Q, Y, gain(Q, Y)
+
+
+def gain(Q: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """K = Y Q⁻¹ of node matrices (N, n, n), (N, nu, n) (Q symmetric), the law (3.66)."""
+    return np.linalg.solve(Q, np.swapaxes(Y, -1, -2)).swapaxes(-1, -2)
 
 
 @dataclass(frozen=True)
@@ -237,11 +241,6 @@ class FunnelProblem:
     mult: Multipliers
     ref: DenseReference
     p: ModelParams
-
-
-def scaled_gain(sol: SDPSolution) -> np.ndarray:
-    """K̂ = Ŷ Q̂⁻¹ of a scaled solution, (N, nu, 13)."""
-    return np.linalg.solve(sol.Q, np.swapaxes(sol.Y, -1, -2)).swapaxes(-1, -2)
 
 
 def rate_bounds(fp: FunnelProblem, t: np.ndarray, u_ref: np.ndarray, constraints: Constraints,
@@ -538,7 +537,7 @@ def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Ve
             and s.max_iterations > 0 and s.variant != "robust"):
         # (3.17) in the SDP: the law's command rate bounded by LMIs about the last gain
         tr = time.perf_counter()
-        K_bar = scaled_gain(final)
+        K_bar = gain(final.Q, final.Y)
         for rate_lmi in range(1, RATE_LMI_ITERATIONS + 1):
             bounds = rate_bounds(fp, t, u_ref, constraints, K_bar)
             if bounds is None:  # no thrust inputs or no rate limits to bound
@@ -569,7 +568,7 @@ def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Ve
             if rcheck.holds:
                 break
             # the next pass about the mean of the gains (the plain step oscillates)
-            K_bar = 0.5 * (K_bar + scaled_gain(final))
+            K_bar = 0.5 * (K_bar + gain(final.Q, final.Y))
         timings["rate_lmi_s"] = time.perf_counter() - tr
     if (rcheck is not None and not rcheck.holds and s.rate_limits in ("scale", "lmi")
             and s.max_iterations > 0):
