@@ -106,7 +106,20 @@ def boundary_vdot(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, sca
     (M,) V̇ = dV/dt along the closed loop u = ū + K(t)(x - x̄), 1/s
     """
     pts, eta_dot, _, _, q_dot = closed_loop_points(ref, Q_hat, Y_hat, scaling, mask, p, tt, ss)
-    g = pts.p_eta_h
+    return lyapunov_rate(pts.p_eta_h, eta_dot, q_dot)
+
+
+def lyapunov_rate(g: np.ndarray, eta_dot: np.ndarray, q_dot: np.ndarray) -> np.ndarray:
+    """V̇ = 2 gᵀ η̇ - gᵀ Q̂̇ g with g = Q̂⁻¹ η̂ (eq. (3.48) before the LMI relaxation).
+
+    Parameters
+    ----------
+    g : (M, 13);  eta_dot : (M, 13) scaled error rate;  q_dot : (M, 13, 13) Q̂̇
+
+    Returns
+    -------
+    (M,)
+    """
     return 2.0 * np.einsum("mi,mi->m", g, eta_dot) - np.einsum("mi,mij,mj->m", g, q_dot, g)
 
 

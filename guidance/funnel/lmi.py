@@ -313,13 +313,17 @@ class FunnelSDP:
     speed_bound : (N, 3, 3) scaled bounds Ŝ_i of the velocity block, Q̂_vv,i ⪯ Ŝ_i (the speed
         limit, :func:`guidance.funnel.feasible.speed_bounds`), or None
     rate_bounds : the command-rate bounds (3.17) of the law, :class:`RateBounds`, or None
+    cuts : (A_c, b_c) linear rows A_c z ≤ b_c on the variables z (``q_idx``, ``y_idx``): the
+        linearised decay condition (3.43) at boundary points (:mod:`guidance.funnel.cuts`), or
+        None
     """
 
     def __init__(self, t, A, B, R_max, mult: Multipliers | None, alpha: float,
                  objective: str = "original", w_q0: float = 1.0, w_q: float = 15.0,
                  disturbance: np.ndarray | None = None, lambda_w: float = 0.01,
                  margin: float = 1e-6, speed_bound: np.ndarray | None = None,
-                 invariance_margin: float | None = None, rate_bounds: RateBounds | None = None):
+                 invariance_margin: float | None = None, rate_bounds: RateBounds | None = None,
+                 cuts: tuple[sp.spmatrix | np.ndarray, np.ndarray] | None = None):
         t = np.asarray(t, float)
         self.t = t
         self.N = N = len(t)
@@ -569,6 +573,12 @@ class FunnelSDP:
             bs.terms(lin, self.tau_idx, -self.bound_scale)
             bs.terms(lin[:, pg], self.s_idx, 1.0)
         self.n_lin = J * n_g if n_soc else 0
+        # ---- decay cuts ℓ(z) ≤ b (guidance.funnel.cuts): s = b - ℓ(z) ≥ 0
+        self.n_cuts = 0 if cuts is None else len(cuts[1])
+        if self.n_cuts:
+            st = bs.block(self.n_cuts, np.asarray(cuts[1], float))
+            Ac = sp.coo_matrix(cuts[0])
+            bs.terms(st + Ac.row, Ac.col, Ac.data)
         self.n_soc = n_soc
         self.m = bs.m
         gb.m = gG.m = bs.m
@@ -595,6 +605,8 @@ class FunnelSDP:
         cones += [clarabel.SecondOrderConeT(3)] * self.n_soc
         if self.n_lin:
             cones += [clarabel.NonnegativeConeT(self.n_lin)]
+        if self.n_cuts:
+            cones += [clarabel.NonnegativeConeT(self.n_cuts)]
         self.cones = cones
         self.psd_sizes = [s] * (3 * J) + [n] * N + [su] * N + [3] * n_speed + rate_sizes + [s2] + (
             [n] * (N - 1) if self.lam_idx is not None else [])
@@ -618,7 +630,8 @@ class FunnelSDP:
         regularised = ("regularised", {"static_regularization_constant": 1e-6,
                                        "equilibrate_max_iter": 50, "max_step_fraction": 0.9,
                                        "tol_min": 1e-7})
-        self.clarabel_attempts = ((default, sequential, regularised) if not with_channels
+        self.clarabel_attempts = ((default, sequential, regularised)
+                                  if not (with_channels or self.n_cuts)
                                   else (equilibrated, default, sequential, regularised))
         #: a quick solve for real-time use (the recomputation's (3.89)): tolerance 1e-5, no
         #: iterative refinement of the KKT solves. Profiled on the N1 = 4, γ = 0 SDPs of a

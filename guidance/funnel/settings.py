@@ -22,7 +22,7 @@ SOLVERS = ("clarabel", "scs")
 #: Accepted values of :attr:`FunnelSettings.multipliers` (:mod:`guidance.funnel.multipliers`).
 MULTIPLIERS = MULTIPLIER_KINDS
 #: Accepted values of :attr:`FunnelSettings.validity`.
-VALIDITY = ("decay", "lipschitz")
+VALIDITY = ("decay", "lipschitz", "cuts")
 #: Accepted values of :attr:`FunnelSettings.rate_limits`.
 RATE_LIMITS = ("check", "scale", "lmi")
 
@@ -51,7 +51,12 @@ class FunnelSettings:
         multiplier (3.67) covers the funnel (damped γ steps until it does,
         :mod:`guidance.funnel.synthesis`). Both rest on sampling and both funnels meet the
         decay check on the thesis case; the first drops the sector bound's worst case and gives
-        the larger funnel (thesis case: r 32-37 m against 20-23 m).
+        the larger funnel (thesis case: r 32-37 m against 20-23 m). ``"cuts"`` (opt-in): no
+        multipliers; the γ = 0 SDP with the decay condition linearised at the boundary points
+        where the check finds it broken, round by round until it holds
+        (:mod:`guidance.funnel.cuts`); the search of ``"decay"`` when the rounds do not get
+        there. At N = 5 its entry is larger in every component than ``"decay"``'s (r 18 %
+        against 12 % of (4.4)), in about 90 s instead of 30 s.
     window_refine : bool
         Validity ``"decay"`` (default true): after the bisection of c, one more solve with c per
         node window: the largest failing c where that funnel met the checks in the window and

@@ -46,12 +46,23 @@ from dataclasses import dataclass, field
 from typing import Self
 
 import numpy as np
+import scipy.sparse as sp
 
 from guidance.dynamics import V, jacobians
 from guidance.funnel.certificate import Certificate, check_certificate, lmi_matrices
+from guidance.funnel.cuts import (
+    CUT_MARGIN,
+    CUT_PRUNE,
+    CUT_ROUNDS,
+    CUT_STOP,
+    CUT_TOP,
+    boundary_decay,
+    decay_cuts,
+    node_vector,
+)
 from guidance.funnel.decay import DecayCheck, decay_check
 from guidance.funnel.feasible import feasible_ellipsoids, speed_bounds
-from guidance.funnel.lipschitz import estimate_gamma
+from guidance.funnel.lipschitz import estimate_gamma, sample_times
 from guidance.funnel.lmi import (
     FunnelInfeasible,
     FunnelSDP,
@@ -421,6 +432,17 @@ def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Ve
         Qb = sol.Q
         if last is sol:  # the γ = 0 funnel met the check: its LMIs are the channel-free ones
             cert_mult, final_sdp = None, sdp0
+    elif s.validity == "cuts":
+        last, final_sdp, c_used, converged = _cut_search(
+            fp, t, sol, s, seed, say, record, timings)
+        cert_mult, Qb = None, sol.Q
+        if not converged:
+            say("funnel: the cut rounds did not meet (3.43); searching c (validity decay) instead")
+            candidates, converged = _decay_search(
+                sdp, sol, Qmax_h, ref, A, B, scaling, mult, p, mask, s, seed, inner, say, record,
+                timings, solves)
+            last, gamma, c_used = candidates[0]
+            cert_mult, final_sdp = (None, sdp0) if last is sol else (mult, sdp)
     else:
         last, gamma, valid, converged, Qb = _lipschitz_iteration(
             sdp, sol, Qmax_h, ref, A, B, scaling, mult, p, mask, s, seed, inner, say, record)
@@ -516,7 +538,7 @@ def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Ve
 
     final, cert = certified(final, gamma)
     decay, rcheck = fresh_checks(final)
-    if s.validity == "decay" and s.variant != "robust" and s.max_iterations > 0:
+    if candidates and s.variant != "robust" and s.max_iterations > 0:
         # The funnel returned must pass both checks on fresh samples: where the largest one
         # that met the search's check misses one, fall back to the next larger c.
         for sol_c, gamma_c, c_c in candidates[1:]:
@@ -604,7 +626,7 @@ def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Ve
         ratio = math.inf
         say(f"funnel: a-posteriori gamma on the final funnel ({4 * s.samples_per_node} fresh "
             f"samples per node): max {post.max():.3g} (gamma used: 0)")
-    if s.validity == "decay":
+    if s.validity in ("decay", "cuts"):
         # the verdicts on the funnel returned: γ covers it? (3.43) at fresh boundary points?
         valid = bool(ratio <= 1.0)
         converged = converged and decay.worst_decay <= 0.0 and cert.passed
@@ -612,6 +634,9 @@ def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Ve
         validity = "none"
     elif s.validity == "decay":
         validity = f"decay (c = {c_used})"
+    elif s.validity == "cuts":
+        validity = (f"decay cuts ({c_used})" if not candidates else
+                    f"decay (c = {c_used}; the cut rounds did not meet (3.43))")
     else:
         validity = "lipschitz"
     if beta < 1.0:
@@ -1002,6 +1027,97 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
     say(f"funnel: WARNING: no funnel met the decay check; returning the closest (max V̇ + αV "
         f"{worst:+.3f})")
     return [(sol, gamma, f"{c:.4g}")], False
+
+
+def _cut_search(fp: FunnelProblem, t: np.ndarray, sol0: SDPSolution, s: FunnelSettings,
+                seed: int, say: Callable[[str], None], record: Callable,
+                timings: dict) -> tuple[SDPSolution, FunnelSDP, str, bool]:
+    """Validity ``"cuts"``: the γ = 0 SDP (3.77) with decay cuts (:mod:`guidance.funnel.cuts`),
+    a cutting-plane loop on the decay condition (3.43).
+
+    Every round checks (3.43) on the nonlinear model (:func:`decay_check` on new samples every
+    round, required to hold with the margin ``CUT_STOP``, then on the fresh stream of the final
+    check: a loop that stopped on the samples it cut on would fit the funnel to them); while it
+    fails,
+    the worst of ``samples_per_node`` new boundary samples per node window (``CUT_TOP`` with
+    V̇ + αV > -δ) and the check's worst points become cuts linearised about the current funnel,
+    the pool is pruned of cuts with slack above ``CUT_PRUNE``, and the SDP is solved again.
+    After ``CUT_ROUNDS`` without a pass (or a solve that fails) the caller falls back on the
+    search of validity ``"decay"``. (Scaling the closest round down does not help: the
+    channel-free LMIs hold the linear part of V̇ + αV at about 0 where they are active, and the
+    nonlinear remainder there shrinks with the funnel but keeps its sign; on the thesis case at
+    N = 30 the bisection went to β = 0.04.)
+
+    Returns
+    -------
+    (sol, sdp, label, found) : the funnel, the SDP that made it (its cuts, for re-solves), a
+    label of the rounds, and whether (3.43) held on both sample streams (else the round that
+    came closest)
+    """
+    N = len(t)
+    none = np.zeros((N, 0))
+
+    def check(sol: SDPSolution, stream: list[int], samples: int) -> DecayCheck:
+        tc = time.perf_counter()
+        dc = decay_check(fp.ref, sol.Q, sol.Y, fp.scaling, fp.p, s.alpha, samples,
+                         np.random.default_rng([seed, *stream]), input_mask=fp.mask)
+        timings["decay_search_s"] = timings.get("decay_search_s", 0.0) + time.perf_counter() - tc
+        return dc
+
+    def passes(sol: SDPSolution, rnd: int) -> tuple[bool, DecayCheck]:
+        # new samples every round (the cuts come from the samples before), with a margin
+        dc = check(sol, [2, rnd], s.samples_per_node)
+        if dc.worst_decay > -CUT_STOP:
+            return False, dc
+        dc = check(sol, [10_001], 4 * s.samples_per_node)
+        return dc.worst_decay <= 0.0, dc
+
+    sdp = FunnelSDP(t, fp.Ah, fp.Bh, fp.Rh, None, s.alpha, margin=s.lmi_margin,
+                    speed_bound=fp.v_bound)
+    sol, pool = sol0, None
+    closest = None
+    for rnd in range(1, CUT_ROUNDS + 1):
+        ok, dc = passes(sol, rnd)
+        say(f"funnel: cut round {rnd - 1}: decay check: {describe_decay(dc)}")
+        if closest is None or dc.worst_decay < closest[1]:
+            closest = (sol, dc.worst_decay, sdp)
+        if ok:
+            n_cuts = 0 if pool is None else pool[0].shape[0]
+            return sol, sdp, f"{rnd - 1} rounds, {n_cuts} cuts", True
+        tc = time.perf_counter()
+        rng = np.random.default_rng([seed, 3, rnd])
+        tt = sample_times(t, s.samples_per_node, rng).ravel()
+        ss = rng.standard_normal((len(tt), fp.Ah.shape[-1]))
+        ss /= np.linalg.norm(ss, axis=1, keepdims=True)
+        h = boundary_decay(fp.ref, sol.Q, sol.Y, fp.scaling, fp.mask, fp.p, s.alpha, tt, ss)[0]
+        top = np.argsort(h.reshape(N, -1), axis=1)[:, -CUT_TOP:]
+        pick = (np.arange(N)[:, None] * s.samples_per_node + top).ravel()
+        pick = pick[h[pick] > -CUT_MARGIN]
+        worst = dc.vdot + dc.alpha > -CUT_MARGIN
+        tt = np.concatenate([tt[pick], dc.t_worst[worst]])
+        ss = np.concatenate([ss[pick], dc.s_worst[worst]])
+        A_c, b_c = decay_cuts(fp.ref, sol.Q, sol.Y, fp.scaling, fp.mask, fp.p, s.alpha, tt, ss,
+                              sdp.q_idx, sdp.y_idx, sdp.nvar)
+        pool = (A_c, b_c) if pool is None else (sp.vstack([pool[0], A_c]).tocsr(),
+                                                np.concatenate([pool[1], b_c]))
+        timings["cuts_s"] = timings.get("cuts_s", 0.0) + time.perf_counter() - tc
+        sdp = FunnelSDP(t, fp.Ah, fp.Bh, fp.Rh, None, s.alpha, margin=s.lmi_margin,
+                        speed_bound=fp.v_bound, cuts=pool)
+        say(f"funnel: cut round {rnd}: {len(b_c)} new cuts, {len(pool[1])} in all, "
+            "solving SDP ...")
+        try:
+            sol = sdp.solve(none, fp.Qmax_h, solver="clarabel", tol=s.search_tol,
+                            refinement=SEARCH_REFINEMENT)
+        except (FunnelSolveFailed, FunnelInfeasible) as exc:
+            say(f"funnel: cut round {rnd}: {exc}; keeping the rounds before")
+            break
+        timings["sdp_search_s"] = timings.get("sdp_search_s", 0.0) + sol.solve_time_s
+        record(rnd, sol, fill_ratio(sol.Q[0], sol0.Q[0]), np.zeros(1), 0.0, sdp.size)
+        z = node_vector(sol.Q, sol.Y, sdp.q_idx, sdp.y_idx, sdp.nvar)
+        keep = pool[1] - pool[0] @ z <= CUT_PRUNE
+        pool = (pool[0][keep], pool[1][keep])
+    sol, worst, sdp = closest
+    return sol, sdp, f"{rnd} rounds, closest max V̇ + αV {worst:+.3f}", False
 
 
 def _scaled(sol: SDPSolution, beta: float) -> SDPSolution:
