@@ -56,7 +56,9 @@ class FunnelSettings:
         where the check finds it broken, round by round until it holds
         (:mod:`guidance.funnel.cuts`); the search of ``"decay"`` when the rounds do not get
         there. At N = 5 its entry is larger in every component than ``"decay"``'s (r 18 %
-        against 12 % of (4.4)), in about 90 s instead of 30 s.
+        against 12 % of (4.4)), in about 90 s instead of 30 s; on the thesis case at N = 30
+        the rounds stop within +0.04 1/s of (3.43) and the funnel after the search is a little
+        smaller than the default's, in 8.5 min (docs/funnel/README.md).
     window_refine : bool
         Validity ``"decay"`` (default true): after the bisection of c, one more solve with c per
         node window: the largest failing c where that funnel met the checks in the window and

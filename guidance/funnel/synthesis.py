@@ -433,16 +433,22 @@ def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Ve
         if last is sol:  # the γ = 0 funnel met the check: its LMIs are the channel-free ones
             cert_mult, final_sdp = None, sdp0
     elif s.validity == "cuts":
-        last, final_sdp, c_used, converged = _cut_search(
+        last, final_sdp, c_used, converged, pool = _cut_search(
             fp, t, sol, s, seed, say, record, timings)
         cert_mult, Qb = None, sol.Q
         if not converged:
-            say("funnel: the cut rounds did not meet (3.43); searching c (validity decay) instead")
+            # the cuts stay; the multipliers (3.67) at c γ̂, γ̂ sampled on the closest round's
+            # funnel, take what the rounds left (the search of validity "decay")
+            say("funnel: the cut rounds did not meet (3.43); searching c gamma (validity decay) "
+                f"with their {0 if pool is None else len(pool[1])} cuts ...")
+            final_sdp = FunnelSDP(t, Ah, Bh, Rh, mult, s.alpha, objective=objective,
+                                  w_q0=s.w_q0, w_q=s.w_q, margin=s.lmi_margin,
+                                  speed_bound=v_bound, cuts=pool)
             candidates, converged = _decay_search(
-                sdp, sol, Qmax_h, ref, A, B, scaling, mult, p, mask, s, seed, inner, say, record,
-                timings, solves)
+                final_sdp, last, Qmax_h, ref, A, B, scaling, mult, p, mask, s, seed, inner, say,
+                record, timings, solves)
             last, gamma, c_used = candidates[0]
-            cert_mult, final_sdp = (None, sdp0) if last is sol else (mult, sdp)
+            cert_mult = mult
     else:
         last, gamma, valid, converged, Qb = _lipschitz_iteration(
             sdp, sol, Qmax_h, ref, A, B, scaling, mult, p, mask, s, seed, inner, say, record)
@@ -636,7 +642,7 @@ def _synthesize(t: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, vehicle: Ve
         validity = f"decay (c = {c_used})"
     elif s.validity == "cuts":
         validity = (f"decay cuts ({c_used})" if not candidates else
-                    f"decay (c = {c_used}; the cut rounds did not meet (3.43))")
+                    f"decay cuts, then c = {c_used}")
     else:
         validity = "lipschitz"
     if beta < 1.0:
@@ -1031,7 +1037,7 @@ def _decay_search(sdp: FunnelSDP, sol0: SDPSolution, Qmax_h: np.ndarray, ref: De
 
 def _cut_search(fp: FunnelProblem, t: np.ndarray, sol0: SDPSolution, s: FunnelSettings,
                 seed: int, say: Callable[[str], None], record: Callable,
-                timings: dict) -> tuple[SDPSolution, FunnelSDP, str, bool]:
+                timings: dict) -> tuple[SDPSolution, FunnelSDP, str, bool, tuple | None]:
     """Validity ``"cuts"``: the γ = 0 SDP (3.77) with decay cuts (:mod:`guidance.funnel.cuts`),
     a cutting-plane loop on the decay condition (3.43).
 
@@ -1042,17 +1048,17 @@ def _cut_search(fp: FunnelProblem, t: np.ndarray, sol0: SDPSolution, s: FunnelSe
     the worst of ``samples_per_node`` new boundary samples per node window (``CUT_TOP`` with
     V̇ + αV > -δ) and the check's worst points become cuts linearised about the current funnel,
     the pool is pruned of cuts with slack above ``CUT_PRUNE``, and the SDP is solved again.
-    After ``CUT_ROUNDS`` without a pass (or a solve that fails) the caller falls back on the
-    search of validity ``"decay"``. (Scaling the closest round down does not help: the
+    After ``CUT_ROUNDS`` without a pass (or a solve that fails) the caller runs the search of
+    validity ``"decay"`` with the cuts kept and γ̂ sampled on the closest round's funnel. (Scaling the closest round down does not help: the
     channel-free LMIs hold the linear part of V̇ + αV at about 0 where they are active, and the
     nonlinear remainder there shrinks with the funnel but keeps its sign; on the thesis case at
     N = 30 the bisection went to β = 0.04.)
 
     Returns
     -------
-    (sol, sdp, label, found) : the funnel, the SDP that made it (its cuts, for re-solves), a
-    label of the rounds, and whether (3.43) held on both sample streams (else the round that
-    came closest)
+    (sol, sdp, label, found, cuts) : the funnel, the SDP that made it (its cuts, for
+    re-solves), a label of the rounds, whether (3.43) held on both sample streams (else the
+    round that came closest), and the cut pool (A_c, b_c) or None
     """
     N = len(t)
     none = np.zeros((N, 0))
@@ -1083,7 +1089,7 @@ def _cut_search(fp: FunnelProblem, t: np.ndarray, sol0: SDPSolution, s: FunnelSe
             closest = (sol, dc.worst_decay, sdp)
         if ok:
             n_cuts = 0 if pool is None else pool[0].shape[0]
-            return sol, sdp, f"{rnd - 1} rounds, {n_cuts} cuts", True
+            return sol, sdp, f"{rnd - 1} rounds, {n_cuts} cuts", True, pool
         tc = time.perf_counter()
         rng = np.random.default_rng([seed, 3, rnd])
         tt = sample_times(t, s.samples_per_node, rng).ravel()
@@ -1117,7 +1123,7 @@ def _cut_search(fp: FunnelProblem, t: np.ndarray, sol0: SDPSolution, s: FunnelSe
         keep = pool[1] - pool[0] @ z <= CUT_PRUNE
         pool = (pool[0][keep], pool[1][keep])
     sol, worst, sdp = closest
-    return sol, sdp, f"{rnd} rounds, closest max V̇ + αV {worst:+.3f}", False
+    return sol, sdp, f"{rnd} rounds, closest max V̇ + αV {worst:+.3f}", False, pool
 
 
 def _scaled(sol: SDPSolution, beta: float) -> SDPSolution:
