@@ -30,6 +30,9 @@ limit Q̂_vv,i ⪯ Ŝ_i when given. Objective:
 max log det Q̂_1 (3.77), or -w_Q0 log det Q̂_1 + Σ_{i≥2} w_Q λ_i with Q̂_i ⪯ λ_i I (3.82).
 log det uses [Q̂_1 Z; Zᵀ diag Z] ⪰ 0 (Z lower triangular) and exponential cones t_k ≤ log Z_kk.
 
+Optional linear rows ℓ(z) ≤ b on the node variables: the decay cuts of
+:mod:`guidance.funnel.cuts` (the decay condition (3.43) linearised at boundary points).
+
 Every LMI is imposed with margin ε (⪯ -ε I, ⪰ ε I) so that a solution passes an independent
 eigenvalue check despite solver residuals. The conic data are built once per reference; γ enters
 only as a row scaling of the G blocks (γ̄) and of the cone rows ρ τ, and the bound Q̂_bound only

@@ -1043,16 +1043,15 @@ def _cut_search(fp: FunnelProblem, t: np.ndarray, sol0: SDPSolution, s: FunnelSe
 
     Every round checks (3.43) on the nonlinear model (:func:`decay_check` on new samples every
     round, required to hold with the margin ``CUT_STOP``, then on the fresh stream of the final
-    check: a loop that stopped on the samples it cut on would fit the funnel to them); while it
-    fails,
-    the worst of ``samples_per_node`` new boundary samples per node window (``CUT_TOP`` with
-    V̇ + αV > -δ) and the check's worst points become cuts linearised about the current funnel,
-    the pool is pruned of cuts with slack above ``CUT_PRUNE``, and the SDP is solved again.
-    After ``CUT_ROUNDS`` without a pass (or a solve that fails) the caller runs the search of
-    validity ``"decay"`` with the cuts kept and γ̂ sampled on the closest round's funnel. (Scaling the closest round down does not help: the
-    channel-free LMIs hold the linear part of V̇ + αV at about 0 where they are active, and the
-    nonlinear remainder there shrinks with the funnel but keeps its sign; on the thesis case at
-    N = 30 the bisection went to β = 0.04.)
+    check: a loop that stopped on the samples it cut on would fit the funnel to them). While it
+    fails, the worst of ``samples_per_node`` new boundary samples per node window (``CUT_TOP``
+    with V̇ + αV > -δ) and the check's worst points become cuts linearised about the current
+    funnel, the pool is pruned of cuts with slack above ``CUT_PRUNE``, and the SDP is solved
+    again. After ``CUT_ROUNDS`` without a pass (or a solve that fails) the caller runs the search
+    of validity ``"decay"`` with the cuts kept and γ̂ sampled on the closest round's funnel.
+    (Scaling the closest round down does not help: the channel-free LMIs hold the linear part of
+    V̇ + αV at about 0 where they are active, and the nonlinear remainder there shrinks with the
+    funnel but keeps its sign; on the thesis case at N = 30 the bisection went to β = 0.04.)
 
     Returns
     -------
