@@ -72,18 +72,23 @@ def test_decay_cut_is_the_linearisation_of_the_decay_condition(small_case):
 
 
 @pytest.mark.slow
-def test_cut_funnel_is_invariant_and_larger_than_the_default(small_case):
-    """``funnel.validity = "cuts"`` at N = 5: the LMI certificate and (3.43) on fresh samples
-    hold, an independent decay check finds no point breaking (3.43), the funnel law's flights
-    from the worst boundary point of every window stay inside, and the entry is larger in every
-    component than the default funnel's (validity ``"decay"``)."""
+def test_cut_funnel_is_invariant_and_larger_than_the_default(small_case, monkeypatch):
+    """``funnel.validity = "cuts"`` at N = 5, with 5 cut rounds and then the search of c γ̂ with
+    the cuts kept (the rounds alone take 47 rounds, 90 s, to meet (3.43) here): the LMI
+    certificate and (3.43) on fresh samples hold, an independent decay check finds no point
+    breaking (3.43), the funnel law's flights from the worst boundary point of every window stay
+    inside, and the entry is larger in every component than the default funnel's (validity
+    ``"decay"``)."""
+    import guidance.funnel.synthesis as synthesis
+
+    monkeypatch.setattr(synthesis, "CUT_ROUNDS", 5)
     _, plan0, res0 = small_case
     scenario = load_scenario(SCENARIOS / "thesis_funnel.toml",
                              SMALL + ['funnel.validity="cuts"'])
     plan = dataclasses.replace(plan0, Q=None, Y=None, K=None)
     res = synthesize_for_plan(plan, scenario, verbose=False)
     assert res.invariant and res.certificate.passed and res.decay.worst_decay <= 0.0
-    assert res.validity.startswith("decay cuts")
+    assert res.validity.startswith("decay cuts, then c = ")
     plan = with_funnel(plan, res)
     sf, dc = plan_decay_check(scenario, plan, samples_per_node=500, seed=7)
     assert dc.worst_decay <= 0.0
