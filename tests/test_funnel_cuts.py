@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from guidance.dynamics import dynamics
-from guidance.funnel.cuts import decay_cuts, node_vector
+from guidance.funnel.cuts import decay_cuts
 from guidance.funnel.decay import boundary_vdot
 from guidance.funnel.lipschitz import funnel_points, interpolate_nodes
 from guidance.funnel.lmi import FunnelSDP
@@ -50,9 +50,9 @@ def test_decay_cut_is_the_linearisation_of_the_decay_condition(small_case):
     ss = rng.standard_normal((40, 13))
     ss /= np.linalg.norm(ss, axis=1, keepdims=True)
     sdp = FunnelSDP(plan.t, fp.Ah, fp.Bh, fp.Rh, None, alpha, speed_bound=fp.v_bound)
-    A_c, b_c = decay_cuts(fp.ref, Qh, Yh, fp.scaling, fp.mask, fp.p, alpha, tt, ss, sdp.q_idx,
-                          sdp.y_idx, sdp.nvar, margin=0.0)
-    z0 = node_vector(Qh, Yh, sdp.q_idx, sdp.y_idx, sdp.nvar)
+    A_c, b_c = decay_cuts(fp.ref, Qh, Yh, fp.scaling, fp.mask, fp.p, alpha, tt, ss, sdp,
+                          margin=0.0)
+    z0 = sdp.node_vector(Qh, Yh)
     h0 = A_c @ z0 - b_c
     np.testing.assert_allclose(h0, boundary_vdot(fp.ref, Qh, Yh, fp.scaling, fp.mask, fp.p, tt,
                                                  ss) + alpha, rtol=1e-9, atol=1e-9)
@@ -61,7 +61,7 @@ def test_decay_cut_is_the_linearisation_of_the_decay_condition(small_case):
     dQ = rng.standard_normal(Qh.shape)
     dQ = 0.2 * (dQ + np.swapaxes(dQ, 1, 2)) * np.abs(Qh).max()
     dY = 0.2 * rng.standard_normal(Yh.shape) * np.abs(Yh).max()
-    dz = node_vector(dQ, dY, sdp.q_idx, sdp.y_idx, sdp.nvar)
+    dz = sdp.node_vector(dQ, dY)
     miss = []
     for eps in (1e-2, 1e-3):
         exact = _decay_at(fp, Qh + eps * dQ, Yh + eps * dY, tt, pv, alpha)
@@ -79,7 +79,7 @@ def test_cut_funnel_is_invariant_and_larger_than_the_default(small_case, monkeyp
     breaking (3.43), the funnel law's flights from the worst boundary point of every window stay
     inside, and the entry is larger in every component than the default funnel's (validity
     ``"decay"``)."""
-    import guidance.funnel.synthesis as synthesis
+    from guidance.funnel import synthesis
 
     monkeypatch.setattr(synthesis, "CUT_ROUNDS", 5)
     _, plan0, res0 = small_case

@@ -28,7 +28,7 @@ import scipy.sparse as sp
 
 from guidance.dynamics import jacobians
 from guidance.funnel.decay import closed_loop_points, lyapunov_rate
-from guidance.funnel.lmi import svec_indices
+from guidance.funnel.lmi import FunnelSDP, svec_indices
 from guidance.funnel.reference import DenseReference
 from guidance.funnel.scaling import Scaling
 from guidance.params import ModelParams
@@ -45,44 +45,30 @@ CUT_STOP = 0.01
 CUT_ROUNDS = 60
 
 
-def boundary_decay(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scaling: Scaling,
-                   mask: np.ndarray, p: ModelParams, alpha: float, tt: np.ndarray,
-                   ss: np.ndarray):
-    """V̇ + αV at the boundary points η = F(t) s (V = 1) on the nonlinear model, eq. (3.43),
-    with the points (:func:`~guidance.funnel.decay.closed_loop_points`).
-
-    Returns
-    -------
-    (h, pts, k, dt) : (M,) V̇ + α, the funnel points, interval index (M,), interval length (M,)
-    """
-    pts, eta_dot, k, dt, q_dot = closed_loop_points(ref, Q_hat, Y_hat, scaling, mask, p, tt, ss)
-    return lyapunov_rate(pts.p_eta_h, eta_dot, q_dot) + alpha, pts, k, dt[:, 0, 0]
-
-
 def decay_cuts(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scaling: Scaling,
                mask: np.ndarray, p: ModelParams, alpha: float, tt: np.ndarray, ss: np.ndarray,
-               q_idx: np.ndarray, y_idx: np.ndarray, nvar: int,
-               margin: float = CUT_MARGIN) -> tuple[sp.csr_matrix, np.ndarray]:
+               sdp: FunnelSDP, margin: float = CUT_MARGIN) -> tuple[sp.csr_matrix, np.ndarray]:
     """Rows A_c z ≤ b_c of the linearised decay condition (3.43) at boundary points (module
     docstring).
 
     Parameters
     ----------
     ref : dense reference;  Q_hat, Y_hat : (N, 13, 13), (N, nu, 13) scaled funnel (the
-        linearisation point);  scaling, mask, p, alpha : as in :func:`boundary_decay`
-    tt : (M,) times;  ss : (M, 13) unit directions of the points
-    q_idx, y_idx : (N, ·) variable indices of Q̂_i (entries i ≤ j of :func:`svec_indices`) and
-        Ŷ_i (row-major) in the SDP (:class:`guidance.funnel.lmi.FunnelSDP`);  nvar : variables
+        linearisation point);  scaling, mask, p : as in
+        :func:`~guidance.funnel.decay.boundary_vdot`;  alpha : decay rate of (3.43)
+    tt : (M,) times;  ss : (M, 13) unit directions of the points (η = F(t) s, V = 1)
+    sdp : the SDP whose variables z the rows act on (its ``q_idx``, ``y_idx``)
     margin : δ, 1/s
 
     Returns
     -------
-    A_c : (M, nvar) sparse;  b_c : (M,)
+    A_c : (M, sdp.nvar) sparse;  b_c : (M,)
     """
     n = Q_hat.shape[-1]
-    h, pts, k, dt = boundary_decay(ref, Q_hat, Y_hat, scaling, mask, p, alpha, tt, ss)
-    t_nodes = ref.t_nodes
-    lam = (tt - t_nodes[k]) / (t_nodes[k + 1] - t_nodes[k])
+    pts, eta_dot, k, dt, q_dot = closed_loop_points(ref, Q_hat, Y_hat, scaling, mask, p, tt, ss)
+    h = lyapunov_rate(pts.p_eta_h, eta_dot, q_dot) + alpha
+    dt = dt[:, 0, 0]
+    lam = (tt - ref.t_nodes[k]) / dt
     A, B = jacobians(ref.x(tt) + pts.eta, ref.u(tt) + pts.xi, p)
     Ah = scaling.a_to_scaled(A)
     Bh = scaling.b_to_scaled(B)[:, :, mask]
@@ -100,22 +86,13 @@ def decay_cuts(ref: DenseReference, Q_hat: np.ndarray, Y_hat: np.ndarray, scalin
 
     l1, lm = lam[:, None, None], (1.0 - lam)[:, None, None]
     pd = PP / dt[:, None, None]
-    blocks = ((q_coef(lm * G + pd), q_idx[k]), (q_coef(l1 * G - pd), q_idx[k + 1]),
-              ((lm * H).reshape(len(tt), -1), y_idx[k]),
-              ((l1 * H).reshape(len(tt), -1), y_idx[k + 1]))
+    blocks = ((q_coef(lm * G + pd), sdp.q_idx[k]), (q_coef(l1 * G - pd), sdp.q_idx[k + 1]),
+              ((lm * H).reshape(len(tt), -1), sdp.y_idx[k]),
+              ((l1 * H).reshape(len(tt), -1), sdp.y_idx[k + 1]))
     rows = np.arange(len(tt))
     A_c = sp.csr_matrix((np.concatenate([b.ravel() for b, _ in blocks]),
                          (np.concatenate([np.repeat(rows, b.shape[1]) for b, _ in blocks]),
-                          np.concatenate([c.ravel() for _, c in blocks]))), shape=(len(tt), nvar))
-    b_c = A_c @ node_vector(Q_hat, Y_hat, q_idx, y_idx, nvar) - h - margin
-    return A_c, b_c
+                          np.concatenate([c.ravel() for _, c in blocks]))),
+                        shape=(len(tt), sdp.nvar))
+    return A_c, A_c @ sdp.node_vector(Q_hat, Y_hat) - h - margin
 
-
-def node_vector(Q_hat: np.ndarray, Y_hat: np.ndarray, q_idx: np.ndarray, y_idx: np.ndarray,
-                nvar: int) -> np.ndarray:
-    """The SDP's variable vector z with the node matrices Q̂_i, Ŷ_i in place (zeros elsewhere)."""
-    ii, jj, _ = svec_indices(Q_hat.shape[-1])
-    z = np.zeros(nvar)
-    z[q_idx] = Q_hat[:, ii, jj]
-    z[y_idx] = Y_hat.reshape(len(Y_hat), -1)
-    return z

@@ -760,6 +760,15 @@ class FunnelSDP:
             raise FunnelSolveFailed(f"{solver}: {status} after {iters} iterations")
         return self._unpack(z, status, iters, elapsed, obj, solver)
 
+    def node_vector(self, Q_hat: np.ndarray, Y_hat: np.ndarray) -> np.ndarray:
+        """The variable vector z with node matrices Q̂_i, Ŷ_i in place, zeros elsewhere (the
+        inverse of :meth:`_unpack` on them): the point at which linear rows on z are evaluated."""
+        ii, jj, _ = svec_indices(self.n)
+        z = np.zeros(self.nvar)
+        z[self.q_idx] = Q_hat[:, ii, jj]
+        z[self.y_idx] = Y_hat.reshape(self.N, -1)
+        return z
+
     def _unpack(self, z, status, iters, elapsed, obj, solver) -> SDPSolution:
         n, mu = self.n, self.m_u
         Q = sym_from_entries(z[self.q_idx], n)

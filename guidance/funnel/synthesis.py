@@ -56,11 +56,9 @@ from guidance.funnel.cuts import (
     CUT_ROUNDS,
     CUT_STOP,
     CUT_TOP,
-    boundary_decay,
     decay_cuts,
-    node_vector,
 )
-from guidance.funnel.decay import DecayCheck, decay_check
+from guidance.funnel.decay import DecayCheck, boundary_vdot, decay_check
 from guidance.funnel.feasible import feasible_ellipsoids, speed_bounds
 from guidance.funnel.lipschitz import estimate_gamma, sample_times
 from guidance.funnel.lmi import (
@@ -1094,7 +1092,7 @@ def _cut_search(fp: FunnelProblem, t: np.ndarray, sol0: SDPSolution, s: FunnelSe
         tt = sample_times(t, s.samples_per_node, rng).ravel()
         ss = rng.standard_normal((len(tt), fp.Ah.shape[-1]))
         ss /= np.linalg.norm(ss, axis=1, keepdims=True)
-        h = boundary_decay(fp.ref, sol.Q, sol.Y, fp.scaling, fp.mask, fp.p, s.alpha, tt, ss)[0]
+        h = boundary_vdot(fp.ref, sol.Q, sol.Y, fp.scaling, fp.mask, fp.p, tt, ss) + s.alpha
         top = np.argsort(h.reshape(N, -1), axis=1)[:, -CUT_TOP:]
         pick = (np.arange(N)[:, None] * s.samples_per_node + top).ravel()
         pick = pick[h[pick] > -CUT_MARGIN]
@@ -1102,7 +1100,7 @@ def _cut_search(fp: FunnelProblem, t: np.ndarray, sol0: SDPSolution, s: FunnelSe
         tt = np.concatenate([tt[pick], dc.t_worst[worst]])
         ss = np.concatenate([ss[pick], dc.s_worst[worst]])
         A_c, b_c = decay_cuts(fp.ref, sol.Q, sol.Y, fp.scaling, fp.mask, fp.p, s.alpha, tt, ss,
-                              sdp.q_idx, sdp.y_idx, sdp.nvar)
+                              sdp)
         pool = (A_c, b_c) if pool is None else (sp.vstack([pool[0], A_c]).tocsr(),
                                                 np.concatenate([pool[1], b_c]))
         timings["cuts_s"] = timings.get("cuts_s", 0.0) + time.perf_counter() - tc
@@ -1118,8 +1116,7 @@ def _cut_search(fp: FunnelProblem, t: np.ndarray, sol0: SDPSolution, s: FunnelSe
             break
         timings["sdp_search_s"] = timings.get("sdp_search_s", 0.0) + sol.solve_time_s
         record(rnd, sol, fill_ratio(sol.Q[0], sol0.Q[0]), np.zeros(1), 0.0, sdp.size)
-        z = node_vector(sol.Q, sol.Y, sdp.q_idx, sdp.y_idx, sdp.nvar)
-        keep = pool[1] - pool[0] @ z <= CUT_PRUNE
+        keep = pool[1] - pool[0] @ sdp.node_vector(sol.Q, sol.Y) <= CUT_PRUNE
         pool = (pool[0][keep], pool[1][keep])
     sol, worst, sdp = closest
     return sol, sdp, f"{rnd} rounds, closest max V̇ + αV {worst:+.3f}", False, pool
