@@ -114,6 +114,12 @@ class LandingProblem:
         Warm start: when set, :meth:`initial_guess` returns it instead of the straight line
         (e.g. the tail of the current reference from node i on, with ``nodes`` = N − i, for a
         re-plan from a state on it). It must have ``nodes`` nodes; its s is the tail's duration.
+    terminal_hover : bool
+        End in hover: the final thrust holds the final weight, F(t_f) = (0, 0, m_N |g|), and
+        τ(t_f) = 0 (:meth:`_add_terminal_hover`). The thesis leaves u(t_f) free, and its plan
+        ends braking at about twice its weight, which the throttle-rate limit (3.17) cannot
+        unwind in less than seconds; a plan that ends in hover can be continued by a
+        terminal descent (:mod:`guidance.control.terminal_descent`).
     """
 
     params: ModelParams
@@ -127,6 +133,7 @@ class LandingProblem:
     cost_weight: float = 1.0
     planned: Constraints | None = None
     guess: Trajectory | None = None
+    terminal_hover: bool = False
     #: rows of :meth:`convexify` that do not depend on the reference, per variable layout
     _static_blocks: dict = dataclasses.field(default_factory=dict, init=False, repr=False,
                                              compare=False)
@@ -208,6 +215,8 @@ class LandingProblem:
         rows = _ScaledRows(program, var, self.scaling, self._static_blocks)
         c = self.planned_constraints
         rows.static("boundary, mass, approach", lambda: self._add_boundary_mass_approach(rows, c))
+        if self.terminal_hover:
+            rows.static("terminal hover", lambda: self._add_terminal_hover(rows))
         self._add_tilt(rows, c, ref)
         rows.static("speed, rate, thrust", lambda: self._add_speed_rate_thrust(rows, c))
         self._add_thrust_min(rows, c, ref)
@@ -237,6 +246,19 @@ class LandingProblem:
             else:
                 tg = math.tan(math.radians(c.approach_angle_max_deg))
                 rows.soc([rows.x(inner, _RZ, tg), rows.x(inner, _RX), rows.x(inner, _RY)])
+
+    def _add_terminal_hover(self, rows: _ScaledRows) -> None:
+        """F_x = F_y = 0, F_z = |g| m and τ = 0 at the last node (upright by (4.1), so the body
+        thrust is vertical): the vehicle ends in hover. The drag at the terminal speed is left
+        out (at the thesis's 1 m/s, ½ ρ v² C_A A ≈ 5 N against a weight of 3.5e5 N)."""
+        program, last = rows.program, [self.nodes - 1]
+        g = float(np.linalg.norm(self.params.g))
+        for j in (_FX, _FY, _TAU0, _TAU0 + 1, _TAU0 + 2):
+            i, a, b = rows.u(last, j)
+            program.add(ZERO, i[:, None], a[:, None], b)
+        i_f, a_f, b_f = rows.u(last, _FZ)
+        i_m, a_m, b_m = rows.x(last, _M, -g)
+        program.add(ZERO, np.stack([i_f, i_m], 1), np.stack([a_f, a_m], 1), b_f + b_m)
 
     def _add_tilt(self, rows: _ScaledRows, c: Constraints, ref: Trajectory) -> None:
         """(3.12) tilt, linearised (3.35): cos φ cos θ >= cos θ_max."""
@@ -445,6 +467,7 @@ def landing_problem(
     speed_margin: float = 0.0,
     throttle_rate_margin: float = 0.0,
     gimbal_rate_margin: float = 0.0,
+    terminal_hover: bool = False,
 ) -> LandingProblem:
     """Build the landing problem and its scaling (3.33).
 
@@ -466,6 +489,8 @@ def landing_problem(
         speed limit (3.13) and the throttle and gimbal rate limits (3.17)
         (:func:`planning_constraints`); the problem's ``constraints`` stay the true limits.
         The scaling uses the true limits, so zero margins give exactly the unmargined problem.
+    terminal_hover : bool
+        End in hover (:attr:`LandingProblem.terminal_hover`).
     """
     x0 = np.asarray(x0, dtype=float)
     xf = np.asarray(xf, dtype=float)
@@ -496,6 +521,7 @@ def landing_problem(
         tf_guess=tf,
         planned=planning_constraints(constraints, speed_margin, throttle_rate_margin,
                                      gimbal_rate_margin),
+        terminal_hover=terminal_hover,
     )
 
 

@@ -22,13 +22,14 @@ def test_resolved_toml_lists_the_tables_in_registry_order():
     assert headers == list(TABLES) == list(SECTIONS)
 
 
-def test_navigation_table_is_last_so_older_resolved_scenarios_only_lack_its_section():
-    """A scenario resolved before ``[navigation]`` existed (a plan file's ``scenario``) is the
-    new resolved TOML without its last section: it loads, in ``mode = "truth"``, and resolves to
-    itself plus ``[navigation]``."""
-    assert list(TABLES)[-1] == "navigation"
+def test_navigation_and_descent_are_last_so_older_resolved_scenarios_only_lack_them():
+    """A scenario resolved before ``[navigation]`` and ``[descent]`` existed (a plan file's
+    ``scenario``) is the new resolved TOML without its last sections: it loads, in
+    ``mode = "truth"`` without a descent, and resolves to itself plus those sections."""
+    assert list(TABLES)[-2:] == ["navigation", "descent"]
     new = to_toml(loads_scenario(""))
-    old = new[: new.index("\n[navigation]\n")] + "\n"
-    s = loads_scenario(old)
-    assert s.section("navigation").mode == "truth"
-    assert to_toml(s) == new
+    for cut in ("\n[navigation]\n", "\n[descent]\n"):
+        old = new[: new.index(cut)] + "\n"
+        s = loads_scenario(old)
+        assert s.section("navigation").mode == "truth" and not s.section("descent").enabled
+        assert to_toml(s) == new

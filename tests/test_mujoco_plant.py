@@ -383,6 +383,30 @@ def test_final_cutoff_cuts_the_engine_near_the_ground_after_t_f():
                                                                     abs=0.03)
 
 
+def test_final_apex_cutoff_cuts_the_engine_when_the_descent_stops():
+    """Braking at twice its weight from 1 m/s with its feet 1 m up, the vehicle stops after
+    v²/(2 g) = 0.051 m; with only the apex cutoff armed the engine is cut there and it falls from
+    the apex at sqrt(2 g h_apex) (hand-computed); a descending vehicle keeps its engine."""
+    s = load_scenario(THESIS, ["plant.final_cutoff_height=0"])
+    sp = s.section("plant")
+    x0 = np.concatenate([[30000.0, 0.0, 0.0, sp.touchdown_height + 1.0, 0.0, 0.0, -1.0],
+                         np.zeros(6)])
+    brake = np.array([0.0, 0.0, 2.0 * 30000.0 * 9.81, 0.0, 0.0, 0.0])
+    plant = MujocoPlant(s)
+    plant.reset(x0, 0.0)
+    plant.final_time()
+    events = []
+    while plant.t < 2.0:
+        plant.step(brake, 0.02)
+        events += plant.pop_events()
+    ev = {e.event: e for e in events}
+    assert ev["engine_cut"].data["reason"] == "final apex"
+    assert ev["engine_cut"].t == pytest.approx(1.0 / 9.81, abs=0.03)  # v = 0 after v0 / g
+    h_apex = 1.0 - 1.0 / (2 * 9.81)
+    assert ev["touchdown"].data["vertical_speed"] == pytest.approx(math.sqrt(2 * 9.81 * h_apex),
+                                                                   abs=0.05)
+
+
 def test_toppling_vehicle_is_not_upright():
     """Tilted 40° (beyond the 24° tip-over angle of 9 m legs under a 20 m CoM): it falls over."""
     s = load_scenario(THESIS)

@@ -76,6 +76,14 @@ class PlantSettings:
         the touchdown envelope (``[criterion]``): the free fall from h at the terminal 1 m/s
         ends at sqrt(1 + 2 g h) ≤ 3.0 m/s for h ≤ 0.408 m; 0.4 m gives 2.97 m/s (the earlier
         0.5 m gave 3.29 m/s, and one funnel-MPC touchdown of 3.27 m/s in those 20). 0 disables.
+    final_cutoff_apex : bool
+        Terminal engine cutoff at the apex: from t_f on, the engine is shut down the moment the
+        vehicle stops descending (its velocity along the ground normal reaches zero) before it
+        has touched the ground. With the engine on, s² + 2 g h (s the descent speed, h the
+        height) falls while the vehicle descends, so a free fall from the apex, at
+        sqrt(2 g h_apex), is the slowest touchdown of a vehicle that would otherwise climb
+        away, and a descending vehicle keeps its engine until contact
+        (``cut_engine_at_touchdown``) or ``final_cutoff_height``.
     settle_time_s : float
         The vehicle is settled once it has stayed still (``settle_speed``, ``settle_rate_deg``)
         on the ground for this long after touchdown, s.
@@ -106,6 +114,7 @@ class PlantSettings:
     ground_friction: float = 0.8
     cut_engine_at_touchdown: bool = True
     final_cutoff_height: float = 0.4
+    final_cutoff_apex: bool = True
     settle_time_s: float = 0.5
     settle_speed: float = 0.05
     settle_rate_deg: float = 0.5

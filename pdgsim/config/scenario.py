@@ -307,6 +307,10 @@ def _check_contradictions(s: Scenario) -> None:
     tgt = np.asarray(s.target.position)
     if tgt[2] < 0.0:
         fail("target.position", f"below ground (z = {tgt[2]} m < 0)")
+    descent = s.extra.get("descent")
+    if descent is not None and descent.enabled and not s.target.hover:
+        fail("descent.enabled", "needs target.hover = true (a plan that ends braking, as the "
+             "thesis's does at about twice its weight, cannot be continued by a descent)")
 
 
 # ----------------------------------------------------------------------------- output

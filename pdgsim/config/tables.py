@@ -12,6 +12,7 @@ from pdgsim.config import (
     constraints,
     control,
     criterion,
+    descent,
     dispersion,
     disturbance,
     environment,
@@ -48,7 +49,8 @@ TABLES: dict[str, Table] = {t.name: t for t in (
     campaign.TABLE,
     criterion.TABLE,
     dispersion.TABLE,
-    navigation.TABLE,  # last: older resolved scenarios only lack this section
+    navigation.TABLE,
+    descent.TABLE,  # last: older resolved scenarios only lack this section
 )}
 
 #: TOML table name → its dataclass, in the order of :data:`TABLES`.

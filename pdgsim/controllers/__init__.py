@@ -95,8 +95,15 @@ def make_controller(name: str, plan: Plan, scenario: Scenario, **options: Any) -
     ------
     BadInput
         Unknown name, or a controller whose module is missing.
+
+    With ``[descent] enabled = true`` the controller is wrapped in
+    :class:`pdgsim.controllers.descent.TerminalDescent` (the terminal descent after t_f).
     """
-    return controller_class(name)(plan, scenario, **options)
+    controller = controller_class(name)(plan, scenario, **options)
+    if scenario.section("descent").enabled:
+        from pdgsim.controllers.descent import TerminalDescent
+        controller = TerminalDescent(controller, plan, scenario)
+    return controller
 
 
 __all__ = [

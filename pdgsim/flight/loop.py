@@ -5,8 +5,9 @@ controller for a control, and holds it until the next sample (the plant takes as
 steps as it needs inside one :meth:`Plant.step` call). The plan's final time t_f and the stop time
 are extra samples (the hold before each is shortened), so every plant is sampled exactly at t_f.
 At t_f (the one announced by a re-planning controller) the loop calls the plant's
-``final_time()`` if it has one: the MuJoCo plant's terminal engine cutoff
-(``plant.final_cutoff_height``). Every sample is logged through
+``final_time()`` if it has one: the MuJoCo plant's terminal engine cutoffs
+(``plant.final_cutoff_height``, ``plant.final_cutoff_apex``), unless the controller
+``flies_to_contact`` (a terminal descent, ``[descent]``). Every sample is logged through
 :class:`pdgsim.flight.sample_log.SampleLog`.
 
 Navigation (``navigation.mode = "ekf"``, a :class:`pdgsim.navigation.navigator.Navigator` given
@@ -223,7 +224,8 @@ def fly_sample(loop: LoopState, controller: Controller, plant: Plant,
     t = loop.t
     if not loop.final_told and t >= loop.t_final - loop.eps:  # the MuJoCo plant's final cutoff
         loop.final_told = True
-        getattr(plant, "final_time", lambda: None)()
+        if not getattr(controller, "flies_to_contact", False):  # a terminal descent: no cutoff
+            getattr(plant, "final_time", lambda: None)()
     upd = controller.update(t, x)
     announced = getattr(controller, "final_time", None)
     if announced is not None and float(announced) != loop.t_final and announced > t:

@@ -40,6 +40,7 @@ def scenario_problem(scenario: Scenario, initial_state: np.ndarray | None = None
         speed_margin=p.speed_margin,
         throttle_rate_margin=p.throttle_rate_margin,
         gimbal_rate_margin=p.gimbal_rate_margin,
+        terminal_hover=scenario.target.hover,
     )
 
 

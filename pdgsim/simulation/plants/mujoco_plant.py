@@ -451,15 +451,22 @@ class MujocoPlant:
 
     def final_time(self) -> None:
         """The plan's final time has come: from now on the engine is cut once the lowest foot
-        or the airframe is within ``plant.final_cutoff_height`` of the ground (checked now and
-        after every force update; ``engine_cut`` event with reason ``"final cutoff"``)."""
-        self._final_cutoff = self.settings.final_cutoff_height > 0.0
+        or the airframe is within ``plant.final_cutoff_height`` of the ground, or, with
+        ``plant.final_cutoff_apex``, once the vehicle stops descending above it (checked now
+        and after every force update; ``engine_cut`` event with reason ``"final cutoff"`` or
+        ``"final apex"``)."""
+        s = self.settings
+        self._final_cutoff = s.final_cutoff_height > 0.0 or s.final_cutoff_apex
         self._check_final_cutoff()
 
     def _check_final_cutoff(self) -> None:
-        if (self._final_cutoff and self.actuators.engine_on and self._touchdown is None
-                and min(self._clearance()) <= self.settings.final_cutoff_height):
+        if not (self._final_cutoff and self.actuators.engine_on and self._touchdown is None):
+            return
+        s = self.settings
+        if s.final_cutoff_height > 0.0 and min(self._clearance()) <= s.final_cutoff_height:
             self.cut_engine("final cutoff")
+        elif s.final_cutoff_apex and self._climb_rate() >= 0.0:
+            self.cut_engine("final apex")
 
     def settle(self, max_time_s: float = 10.0, step_s: float = 0.02) -> bool:
         """After touchdown, hold the last command until the vehicle settles (or ``max_time_s``).
@@ -543,6 +550,12 @@ class MujocoPlant:
         hull_z = base + self._hull @ z_row - _AIRFRAME_RADIUS
         return float(foot_z.min()), float(hull_z.min())
 
+    def _climb_rate(self) -> float:
+        """Velocity of the body origin along the ground normal (world z on flat ground), m/s."""
+        if self._ground_n is None:
+            return float(self.data.qvel[2])
+        return float(self._ground_n @ self.data.qvel[0:3])
+
     def _needs_fine_steps(self) -> bool:
         """Decide how the next force update runs, and switch ground contact on or off.
 
@@ -555,10 +568,9 @@ class MujocoPlant:
         if landed:
             near = True
         else:
-            height, climb = self.data.qpos[2], self.data.qvel[2]
+            height, climb = self.data.qpos[2], self._climb_rate()
             if self._ground_n is not None:
                 height = float(self._ground_n @ self.data.qpos[0:3])
-                climb = float(self._ground_n @ self.data.qvel[0:3])
             margin = _NEAR_GROUND + 2.0 * abs(climb) * self._chunk * self.model.opt.timestep
             # cheap test first: the CoM height minus the farthest collision point
             near = height - self._reach < margin and min(self._clearance()) < margin
