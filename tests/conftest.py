@@ -17,7 +17,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 #: Overrides of the small funnel case: N = 5, with the RK4 steps of the discretisation that keep
 #: the plan's node defects at the N = 30 level (the funnel and its flights assume none).
-SMALL = ["planner.nodes=5", "planner.substeps=16"]
+#: The case keeps the speed margin it was written with (0.1; ``scenarios/thesis_funnel.toml``
+#: plans with 0.35 since issue 25, the robustness-fuel front's choice at N = 30).
+SMALL = ["planner.nodes=5", "planner.substeps=16", "planner.speed_margin=0.1"]
 
 
 #: Fixtures that run a funnel synthesis (Algorithm 1) when first used: :func:`small_case` and

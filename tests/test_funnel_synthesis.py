@@ -131,7 +131,7 @@ def test_cli_funnel_plans_the_thesis_case_with_feedback_margins(tmp_path, capsys
     cost = re.search(r"cost (-?\d+) kg of fuel against the margin-free plan", text)
     assert cost is not None and int(cost.group(1)) > 0, text  # the margins cost fuel
     stored = loads_scenario(load_plan(out).scenario).planner
-    assert stored.speed_margin == FUNNEL_PLANNER_MARGINS["speed_margin"] == 0.1
+    assert stored.speed_margin == FUNNEL_PLANNER_MARGINS["speed_margin"] == 0.35
     assert stored.throttle_rate_margin == stored.gimbal_rate_margin == 0.25
     assert "NOT INVARIANT: validity none" in load_plan(out).funnel_certificate  # γ = 0 asked
     # an explicit margin is the user's: kept, the others still default

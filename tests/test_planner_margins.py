@@ -94,7 +94,7 @@ def test_thesis_funnel_plans_inside_the_margins(plans) -> None:
     assert (c.speed_max, c.throttle_rate_max, c.gimbal_rate_max_deg) == (30.0, 8.0e4, 10.0)
     speed = np.linalg.norm(plan.x[:, 4:7], axis=1)
     throttle, gimbal = _rates(plan.t, plan.u)
-    assert speed.max() <= 27.0 + 1e-5 and throttle.max() <= 6.0e4 * (1 + 1e-6)
+    assert speed.max() <= 19.5 + 1e-5 and throttle.max() <= 6.0e4 * (1 + 1e-6)
     assert gimbal.max() <= 7.5 + 1e-4
     # the unmargined plan rides the limits the margins keep it away from
     base_speed = np.linalg.norm(base.x[:, 4:7], axis=1)
@@ -104,7 +104,7 @@ def test_thesis_funnel_plans_inside_the_margins(plans) -> None:
     assert plan.x[-1, 0] <= base.x[-1, 0] + 1.0 and plan.t[-1] >= base.t[-1] - 1e-6
     # the plan is judged against the true limits: the margin is slack, not a violation
     viol = constraint_violations(scenario_problem(scenario), result.trajectory)
-    assert viol["speed (3.13)"] == pytest.approx(-3.0, abs=1e-4)
+    assert viol["speed (3.13)"] == pytest.approx(-10.5, abs=1e-4)  # speed margin 0.35
     assert viol["throttle rate (3.17)"] == pytest.approx(-2.0e4, rel=1e-4)
     # the resolved scenario in the plan file records the true limits and the margins
     resolved = loads_scenario(plan.scenario)

@@ -32,8 +32,10 @@ from pdgsim.planning.reference import solve_scenario
 
 #: ``[planner]`` margins applied when a funnel is wanted and the scenario leaves them unset
 #: (the values of ``scenarios/thesis_funnel.toml``). Without them the thesis reference rides
-#: ||v|| = speed_max, and no funnel around it keeps the speed limit.
-FUNNEL_PLANNER_MARGINS = {"speed_margin": 0.1, "throttle_rate_margin": 0.25,
+#: ||v|| = speed_max, and no funnel around it keeps the speed limit. The speed margin 0.35 is the
+#: point of the robustness-fuel front (``tools/funnel_front.py``, docs/funnel/README.md) whose
+#: certified funnel comes nearest to the thesis entry (4.4).
+FUNNEL_PLANNER_MARGINS = {"speed_margin": 0.35, "throttle_rate_margin": 0.25,
                           "gimbal_rate_margin": 0.25}
 
 _REASONS = {
