@@ -29,8 +29,8 @@ from pdgsim.simulation.plants import make_plant
 SCENARIO = "scenarios/thesis.toml"
 #: Fly with the controller applying the (3.17) rate limits to its command, as the plant will.
 FLY = ["planner.nodes=5", "control.rate_limits=true"]
-#: Plan with room for the feedback (as scenarios/thesis_funnel.toml): to 90 % of the speed limit
-#: and 75 % of the Table 4.2 throttle and gimbal rates.
+#: Plan with room for the feedback (scenarios/thesis_funnel.toml before issue 25): to 90 % of
+#: the speed limit and 75 % of the Table 4.2 throttle and gimbal rates.
 PLAN = FLY + ["planner.speed_margin=0.1", "planner.throttle_rate_margin=0.25",
               "planner.gimbal_rate_margin=0.25",
               "funnel.samples_per_node=20", "funnel.max_iterations=1"]
