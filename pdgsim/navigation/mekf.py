@@ -48,12 +48,15 @@ import numpy as np
 
 from guidance.attitude import euler_from_dcm, euler_rates_matrix
 from pdgsim.navigation.rotations import (
+    quat_exp,
     quat_exp1,
     quat_log,
     quat_multiply,
     quat_multiply1,
+    quat_to_dcm,
     quat_to_dcm1,
     right_jacobian,
+    skew,
     skew1,
 )
 from pdgsim.navigation.sensors import ImuSample, Measurement
@@ -74,6 +77,7 @@ _COLS_A, _COLS_G = np.r_[9:12, 15:24], np.r_[12:15, 24:33]
 _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
 _E3 = np.array([0.0, 0.0, 1.0])
 _I3, _IN = np.eye(3), np.eye(NE)
+_DIAG3, _DIAG6 = np.arange(3), np.arange(6)
 
 
 def error_matrix(e: np.ndarray) -> np.ndarray:
@@ -177,51 +181,83 @@ def sensor_block(e: np.ndarray, u: np.ndarray) -> np.ndarray:
     return out
 
 
-def corrected_rates(s: FilterState, f_m: np.ndarray,
-                    w_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(f, ω, G_a, G_g): the IMU readings corrected, f = (I − E_a)(f_m − b_a) and
-    ω = (I − E_g)(ω_m − b_g), and the sensor blocks G = [I − E | F(u)] (:func:`sensor_block`)
-    of u_a = f_m − b_a, u_g = ω_m − b_g."""
+@dataclass(frozen=True)
+class Steps:
+    """n IMU steps of length ``dt`` from one nominal state (the biases and the parameters e
+    are constant between updates), everything :func:`propagate_steps` returns.
+
+    Attributes
+    ----------
+    r, v, q : ndarray, shape (3,), (3,), (4,)
+        Nominal state after the last step.
+    rows : ndarray, shape (n, 9, 33)
+        Rows 0-8 (δr, δv, δθ) of each step's Φ; the other rows of Φ are those of I.
+    """
+
+    r: np.ndarray
+    v: np.ndarray
+    q: np.ndarray
+    rows: np.ndarray
+
+
+def propagate_steps(s: FilterState, f_m: np.ndarray, w_m: np.ndarray, dt: float,
+                    gravity: np.ndarray) -> Steps:
+    """The mechanisation and the rows of Φ (module docstring) of n IMU steps from ``s`` with
+    the readings ``f_m``, ``w_m`` (n, 3): the mean step by step, the Jacobians of all steps at
+    once (R(q) of each step's start, the corrected rates f, ω, q{ω h}, J_r(ω h) and the sensor
+    blocks G = [I − E | F(u)], :func:`sensor_block`)."""
+    n = len(f_m)
     u_a, u_g = f_m - s.accel_bias, w_m - s.gyro_bias
-    g_a, g_g = sensor_block(s.accel_errors, u_a), sensor_block(s.gyro_errors, u_g)
-    return g_a[:, :3] @ u_a, g_g[:, :3] @ u_g, g_a, g_g
+    ia, ig = _I3 - error_matrix(s.accel_errors), _I3 - error_matrix(s.gyro_errors)
+    f, wh = u_a @ ia.T, (u_g @ ig.T) * dt
+    dq = quat_exp(wh)
+    qs = np.empty((n + 1, 4))
+    qs[0] = q = s.q
+    for k in range(n):
+        q = quat_multiply1(q, dq[k])
+        qs[k + 1] = q = q / float(q @ q) ** 0.5
+    c = quat_to_dcm(qs[:-1])  # R(q) at each step's start
+    a = (c @ f[:, :, None])[:, :, 0] + gravity
+    dv = a * dt
+    cs = np.cumsum(dv, axis=0)  # v_k − v_0
+    r = s.r + dt * (n * s.v + cs[:-1].sum(0)) + (0.5 * dt) * cs[-1]  # Σ v_{k−1} h + ½ a_k h²
+    rf = c @ skew(f)
+    hh = -0.5 * dt * dt
+    rows = np.zeros((n, 9, NE))
+    rows[:, _DIAG6, _DIAG6] = 1.0
+    rows[:, _DIAG3, _DIAG3 + 3] = dt
+    rows[:, DR, DTH] = hh * rf
+    rows[:, DV, DTH] = -dt * rf
+    rows[:, DTH, DTH] = quat_to_dcm(dq).transpose(0, 2, 1)
+    ga = np.concatenate([c @ ia, c[:, :, _E_ROWS] * u_a[:, None, _E_COLS]], axis=2)
+    rows[:, DR, _COLS_A] = hh * ga
+    rows[:, DV, _COLS_A] = -dt * ga
+    jr = right_jacobian(wh)
+    rows[:, DTH, _COLS_G] = -dt * np.concatenate(
+        [jr @ ig, jr[:, :, _E_ROWS] * u_g[:, None, _E_COLS]], axis=2)
+    return Steps(r, s.v + cs[-1], q, rows)
+
+
+def corrected_rates(s: FilterState, f_m: np.ndarray,
+                    w_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(f, ω): the IMU readings corrected, f = (I − E_a)(f_m − b_a) and
+    ω = (I − E_g)(ω_m − b_g)."""
+    return (sensor_block(s.accel_errors, f_m - s.accel_bias)[:, :3] @ (f_m - s.accel_bias),
+            sensor_block(s.gyro_errors, w_m - s.gyro_bias)[:, :3] @ (w_m - s.gyro_bias))
 
 
 def propagate_nominal(s: FilterState, f_m: np.ndarray, w_m: np.ndarray, dt: float,
                       gravity: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(r⁺, v⁺, q⁺) of the mechanisation in the module docstring."""
-    f, w, _, _ = corrected_rates(s, f_m, w_m)
-    a = quat_to_dcm1(s.q) @ f + gravity
-    q = quat_multiply1(s.q, quat_exp1(w * dt))
-    return s.r + s.v * dt + 0.5 * dt * dt * a, s.v + a * dt, q / np.linalg.norm(q)
-
-
-def _transition_rows(c: np.ndarray, f: np.ndarray, dq: np.ndarray, wh: np.ndarray, dt: float,
-                     g_a: np.ndarray, g_g: np.ndarray) -> np.ndarray:
-    """Rows 0-8 (δr, δv, δθ) of Φ, shape (9, 33), from R(q), the corrected specific force f,
-    q{ω h}, ω h and the sensor blocks G_a, G_g; the other rows of Φ are those of I."""
-    rf = c @ skew1(f)
-    ga = c @ g_a
-    hh = -0.5 * dt * dt
-    a = np.zeros((9, NE))
-    a[0, 0] = a[1, 1] = a[2, 2] = a[3, 3] = a[4, 4] = a[5, 5] = 1.0
-    a[0, 3] = a[1, 4] = a[2, 5] = dt
-    a[DR, DTH] = hh * rf
-    a[DV, DTH] = -dt * rf
-    a[DTH, DTH] = quat_to_dcm1(dq).T
-    a[DR, _COLS_A] = hh * ga
-    a[DV, _COLS_A] = -dt * ga
-    a[DTH, _COLS_G] = -dt * (right_jacobian(wh) @ g_g)
-    return a
+    """(r⁺, v⁺, q⁺) of one step of the mechanisation in the module docstring."""
+    st = propagate_steps(s, np.atleast_2d(f_m), np.atleast_2d(w_m), dt, gravity)
+    return st.r, st.v, st.q
 
 
 def error_transition(s: FilterState, f_m: np.ndarray, w_m: np.ndarray,
                      dt: float) -> np.ndarray:
     """Φ (33, 33) of the module docstring: ∂δx⁺/∂δx of one propagation step from ``s``."""
-    f, w, g_a, g_g = corrected_rates(s, f_m, w_m)
-    wh = w * dt
     phi = _IN.copy()
-    phi[:9] = _transition_rows(quat_to_dcm1(s.q), f, quat_exp1(wh), wh, dt, g_a, g_g)
+    phi[:9] = propagate_steps(s, np.atleast_2d(f_m), np.atleast_2d(w_m), dt, np.zeros(3)).rows[0]
     return phi
 
 
@@ -305,8 +341,24 @@ def nees(err: np.ndarray, P: np.ndarray) -> float:
 
 
 class MEKF:
-    """The filter: :meth:`propagate` per IMU sample, ``update_*`` per aiding measurement,
-    :meth:`estimate` in the state convention.
+    """The filter: :meth:`propagate` (:meth:`propagate_many`) per IMU sample, ``update_*`` per
+    aiding measurement, :meth:`clone_position` and :meth:`update_position` for a delayed
+    position fix, :meth:`estimate` in the state convention.
+
+    Delayed position fixes by stochastic cloning (Roumeliotis & Burdick 2002, "Stochastic
+    cloning: a generalized framework for processing relative state measurements", IEEE ICRA):
+    at the instant a fix describes, :meth:`clone_position` appends a copy of δr to the error
+    state, the covariance augmented with P_rr and the cross-covariances of δr. A clone is
+    constant (its rows of Φ are those of I) while the updates of the other sensors correct it
+    through the cross-covariance, so when the fix arrives its estimate is the estimate of the
+    position at the fix's instant given every measurement so far, and the fix updates the
+    augmented state with H = [0 … I on the clone] before the clone is dropped. For a linear
+    model this is the exact filter for delayed measurements, the same estimate as restoring the
+    state of the fix's instant and replaying the filter from there (the "recalculation" of
+    Larsen et al. 1998, "Incorporation of time delayed measurements in a discrete-time Kalman
+    filter", IEEE CDC); here it differs only in the linearisation points of the steps between
+    (the replay relinearises them about the fix-corrected state), at the cost of 3 more states
+    while a fix is on its way instead of a replay of the latency interval.
 
     Parameters
     ----------
@@ -318,71 +370,123 @@ class MEKF:
     """
 
     def __init__(self, state: FilterState, gravity: np.ndarray, noise: ImuNoise):
-        self.state = state
         self.gravity = np.asarray(gravity, dtype=float)
         self.noise = noise
         self._q_cache: tuple[float, np.ndarray] | None = None
+        self.state = state
+
+    @property
+    def state(self) -> FilterState:
+        """Nominal state and covariance (setting it drops any clones)."""
+        return self._state
+
+    @state.setter
+    def state(self, state: FilterState) -> None:
+        self._state = state
+        #: The covariance of the error state and the clones, (33 + 3 c, 33 + 3 c); never
+        #: changed in place once made (``state.P`` is its leading block).
+        self._P = state.P
+        #: The clones: (time, nominal position r̂ at that time now) each.
+        self._clones: list[tuple[float, np.ndarray]] = []
+
+    @property
+    def clone_times(self) -> tuple[float, ...]:
+        """Times of the position clones waiting for their fix."""
+        return tuple(t for t, _ in self._clones)
 
     def _process_noise(self, dt: float) -> np.ndarray:
+        """The leading (15, 15) block of :func:`process_noise` (the rest is zero)."""
         if self._q_cache is None or self._q_cache[0] != dt:
-            self._q_cache = (dt, process_noise(self.noise, dt))
+            self._q_cache = (dt, process_noise(self.noise, dt)[:15, :15].copy())
         return self._q_cache[1]
 
     def propagate(self, imu_sample: ImuSample, dt: float) -> None:
-        """One IMU interval of length dt: nominal mechanisation, P ← Φ P Φᵀ + Q (Φ applied by
-        its rows 0-8, the rest of Φ being the identity)."""
-        s = self.state
-        f_m, w_m = imu_sample.specific_force, imu_sample.angular_rate
-        c = quat_to_dcm1(s.q)
-        f, w, g_a, g_g = corrected_rates(s, f_m, w_m)
-        wh = w * dt
-        dq = quat_exp1(wh)
-        rows = _transition_rows(c, f, dq, wh, dt, g_a, g_g)
-        a = c @ f + self.gravity
-        r, v = s.r + s.v * dt + (0.5 * dt * dt) * a, s.v + a * dt
-        q = quat_multiply1(s.q, dq)
-        q /= float(q @ q) ** 0.5
-        # Φ P Φᵀ with Φ = I below row 9: M = Φ P changes rows 0-8, M Φᵀ columns 0-8
-        P = s.P.copy()
-        P[:9] = rows @ s.P
-        P[:, :9] = P @ rows.T
-        P += self._process_noise(dt)
-        self.state = FilterState(s.t + dt, r, v, q, s.accel_bias, s.gyro_bias, 0.5 * (P + P.T),
-                                 w_m, s.accel_errors, s.gyro_errors)
+        """One IMU interval of length dt (:meth:`propagate_many` of one sample)."""
+        self.propagate_many(imu_sample.specific_force[None], imu_sample.angular_rate[None], dt)
+
+    def propagate_many(self, f_m: np.ndarray, w_m: np.ndarray, dt: float) -> None:
+        """n IMU intervals of length dt with the readings ``f_m``, ``w_m`` (n, 3) and no update
+        between them: the nominal mechanisation step by step and P ← Φ P Φᵀ + Q per step, Φ
+        applied by its rows 0-8 (the rest of Φ, and its rows on the clones, being those of I;
+        :func:`propagate_steps`)."""
+        s = self._state
+        steps = propagate_steps(s, f_m, w_m, dt, self.gravity)
+        q15 = self._process_noise(dt)
+        P = self._P.copy()
+        for rows in steps.rows:
+            P[:9] = rows @ P[:NE]
+            P[:, :9] = P[:, :NE] @ rows.T
+            P[:15, :15] += q15
+        P = 0.5 * (P + P.T)
+        self._P = P
+        self._state = FilterState(s.t + len(f_m) * dt, steps.r, steps.v, steps.q, s.accel_bias,
+                                  s.gyro_bias, P[:NE, :NE], w_m[-1], s.accel_errors,
+                                  s.gyro_errors)
+
+    def clone_position(self, t: float | None = None) -> None:
+        """Append a clone of δr now (class docstring), for the fix of time ``t`` (default the
+        filter's time): the covariance gains the rows and columns of δr."""
+        P, n = self._P, len(self._P)
+        out = np.empty((n + 3, n + 3))
+        out[:n, :n] = P
+        out[n:, :n] = P[DR]
+        out[:n, n:] = P[:, DR]
+        out[n:, n:] = P[DR, DR]
+        self._P = out
+        self._clones.append((self._state.t if t is None else t, self._state.r.copy()))
 
     def _update(self, sensor: str, z: np.ndarray, sigma: np.ndarray, h: np.ndarray,
-                H: np.ndarray) -> Innovation:
-        """EKF update in Joseph form, injection and attitude-error reset (module docstring)."""
-        s = self.state
+                H: np.ndarray, t: float | None = None) -> Innovation:
+        """EKF update in Joseph form, injection and attitude-error reset (module docstring) of
+        the error state and the clones; H (d, 33) or (d, 33 + 3 c) with the clones."""
+        s, P = self._state, self._P
+        n = len(P)
+        if H.shape[1] != n:
+            H = np.concatenate([H, np.zeros((len(H), n - H.shape[1]))], axis=1)
         R = np.diag(np.asarray(sigma, dtype=float) ** 2)
         nu = np.asarray(z, dtype=float) - h
-        PHt = s.P @ H.T
+        PHt = P @ H.T
         S = H @ PHt + R
         K = np.linalg.solve(S, PHt.T).T
         dx = K @ nu
-        A = _IN - K @ H
-        P = A @ s.P @ A.T + K @ R @ K.T
-        G = _IN.copy()
-        G[DTH, DTH] -= 0.5 * skew1(dx[DTH])
-        P = G @ P @ G.T
-        self.state = inject(s, dx, 0.5 * (P + P.T))
-        return Innovation(sensor, s.t, nu, S)
+        A = np.eye(n) - K @ H
+        P = A @ P @ A.T + K @ R @ K.T
+        g = _I3 - 0.5 * skew1(dx[DTH])  # G P Gᵀ: G is I but on δθ
+        P[DTH] = g @ P[DTH]
+        P[:, DTH] = P[:, DTH] @ g.T
+        P = 0.5 * (P + P.T)
+        self._P = P
+        self._state = inject(s, dx[:NE], P[:NE, :NE])
+        self._clones = [(tc, rc + dx[NE + 3 * i:NE + 3 * i + 3])
+                        for i, (tc, rc) in enumerate(self._clones)]
+        return Innovation(sensor, s.t if t is None else t, nu, S)
 
     def update_altimeter(self, m: Measurement) -> Innovation:
         """Slant range along −z_B (:func:`altimeter_model`)."""
-        h, H = altimeter_model(self.state.r, self.state.q)
+        h, H = altimeter_model(self._state.r, self._state.q)
         return self._update("altimeter", m.value, m.sigma, h, H)
 
     def update_velocimeter(self, m: Measurement) -> Innovation:
         """Body-frame velocity (:func:`velocimeter_model`)."""
-        h, H = velocimeter_model(self.state.v, self.state.q)
+        h, H = velocimeter_model(self._state.v, self._state.q)
         return self._update("velocimeter", m.value, m.sigma, h, H)
 
     def update_position(self, m: Measurement) -> Innovation:
-        """Position fix describing the filter's current time (:func:`position_model`); a
-        delayed fix is applied at its own time by replaying the filter (the navigator)."""
-        h, H = position_model(self.state.r)
-        return self._update("fix", m.value, m.sigma, h, H)
+        """Position fix of the instant ``m.t``: against the clone of that instant if there is
+        one (then dropped; class docstring), else against the current position
+        (:func:`position_model`). The innovation is reported at ``m.t``."""
+        for i, (tc, rc) in enumerate(self._clones):
+            if abs(tc - m.t) <= 1e-9 * max(1.0, abs(tc)):
+                n, j = len(self._P), NE + 3 * i
+                H = np.zeros((3, n))
+                H[0, j] = H[1, j + 1] = H[2, j + 2] = 1.0
+                inn = self._update("fix", m.value, m.sigma, rc, H, t=m.t)
+                keep = np.r_[0:j, j + 3:n]
+                self._P = self._P[np.ix_(keep, keep)]
+                del self._clones[i]
+                return inn
+        h, H = position_model(self._state.r)
+        return self._update("fix", m.value, m.sigma, h, H, t=m.t)
 
     def update(self, m: Measurement) -> Innovation:
         """The update of ``m.sensor``."""

@@ -5,20 +5,17 @@ interpolates the truth to the IMU ticks (:mod:`pdgsim.navigation.truth_path`), m
 the sensors at their rates (:mod:`pdgsim.navigation.sensors`), runs the MEKF
 (:mod:`pdgsim.navigation.mekf`) and returns its estimate at the sample.
 
-Latency of the position fix: the filter keeps, per IMU tick over the last latency interval, its
-state after that tick together with the IMU sample and the measurements applied there. A fix
-describing tick m that arrives at tick n (n − m ticks of latency) restores the state of tick m,
-applies the fix there, and replays ticks m+1 … n (propagation and their measurements), which
-is the exact filter for delayed measurements (the "recalculation" method of Larsen et al. 1998,
-"Incorporation of time delayed measurements in a discrete-time Kalman filter", IEEE CDC) at the
-cost of n − m extra propagations per fix. Innovations are reported once, when first computed.
+The IMU ticks between two measurements are propagated together
+(:meth:`pdgsim.navigation.mekf.MEKF.propagate_many`). Latency of the position fix: at the tick
+a fix describes (after that tick's other updates) the filter clones its position error state,
+and the fix updates against the clone when it arrives ``fix_latency_s`` later
+(:class:`pdgsim.navigation.mekf.MEKF`, stochastic cloning); its innovation is reported then,
+with the fix's time.
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,7 +36,6 @@ from pdgsim.navigation.rotations import dcm_to_quat, quat_exp, quat_multiply
 from pdgsim.navigation.sensors import (
     DopplerVelocimeter,
     Imu,
-    ImuSample,
     Measurement,
     PositionFix,
     RadarAltimeter,
@@ -47,17 +43,6 @@ from pdgsim.navigation.sensors import (
 from pdgsim.navigation.truth_path import interpolate_truth
 
 _TOL = 1e-9
-
-
-@dataclass(slots=True)
-class _Tick:
-    """One IMU tick of the replay history: the state after it, what produced that state."""
-
-    t: float
-    dt: float
-    sample: ImuSample
-    state: FilterState
-    measurements: list[Measurement] = field(default_factory=list)
 
 
 class _Clock:
@@ -118,11 +103,7 @@ class Navigator:
         self._t_prev = 0.0
         self._clocks: dict[str, _Clock] = {}
         self._pending: list[tuple[float, Measurement]] = []
-        # ticks of a latency interval, twice over: shortened control intervals (the loop's
-        # samples at t_f and at the stop time) have shorter ticks
-        keep = 2 * (math.ceil(settings.fix_latency_s / self.dt - _TOL) + n) + 2
         self._dt_last = self.dt
-        self._history: deque[_Tick] = deque(maxlen=keep)
         self._innovations: list[Innovation] = []
 
     # -- initialisation -------------------------------------------------------------------
@@ -194,46 +175,31 @@ class Navigator:
         h = (t - self._t_prev) / n
         h = self.dt if abs(h - self.dt) <= 1e-9 * self.dt else h  # (the cached Q of h)
         self._dt_last = h
+        f, done = self.filter, 0
         for j in range(1, len(path.t)):
             t_j = float(path.t[j])
-            sample = samples[j - 1]
-            self.filter.propagate(sample, h)
-            tick = _Tick(t_j, h, sample, self.filter.state)
-            for name, clock in self._clocks.items():
-                if not clock.due(t_j):
-                    continue
+            due = [name for name, clock in self._clocks.items() if clock.due(t_j)]
+            arrived = bool(self._pending) and self._pending[0][0] <= t_j + _TOL
+            if not due and not arrived and j < n:
+                continue  # propagate the ticks without a measurement together
+            f.propagate_many(samples.specific_force[done:j], samples.angular_rate[done:j], h)
+            done = j
+            fix = None
+            for name in due:
                 if name == "fix":
-                    meas = self.fix.measure(t_j, path.r[j])
-                    self._pending.append((t_j + self.settings.fix_latency_s, meas))
+                    fix = self.fix.measure(t_j, path.r[j])
                     continue
                 if name == "altimeter":
                     meas = self.altimeter.measure(t_j, path.r[j], path.q[j])
                 else:
                     meas = self.velocimeter.measure(t_j, path.r[j], path.v[j], path.q[j])
                 if meas is not None:
-                    self._innovations.append(self.filter.update(meas))
-                    tick.measurements.append(meas)
-            tick.state = self.filter.state
-            self._history.append(tick)
+                    self._innovations.append(f.update(meas))
+            if fix is not None:  # after this tick's updates, as the fix's instant
+                f.clone_position(t_j)
+                self._pending.append((t_j + self.settings.fix_latency_s, fix))
             while self._pending and self._pending[0][0] <= t_j + _TOL:
-                self._apply_delayed(self._pending.pop(0)[1])
-
-    def _apply_delayed(self, meas: Measurement) -> None:
-        """Apply ``meas`` at its own tick and replay the ticks after it (module docstring)."""
-        ticks = list(self._history)
-        i = next((k for k, tk in enumerate(ticks) if abs(tk.t - meas.t) < _TOL), None)
-        if i is None:  # cannot happen: the history covers the latency
-            raise RuntimeError(f"no navigation history at t = {meas.t} for a delayed fix")
-        f = self.filter
-        f.state = ticks[i].state
-        self._innovations.append(f.update(meas))
-        ticks[i].measurements.append(meas)
-        ticks[i].state = f.state
-        for tk in ticks[i + 1:]:
-            f.propagate(tk.sample, tk.dt)
-            for mm in tk.measurements:
-                f.update(mm)
-            tk.state = f.state
+                self._innovations.append(f.update_position(self._pending.pop(0)[1]))
 
     # -- for tests and logs ---------------------------------------------------------------
     @property

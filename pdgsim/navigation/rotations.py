@@ -13,52 +13,66 @@ import numpy as np
 _SMALL = 1e-8
 
 
+def _bilinear(coefficients: dict[tuple[int, int], dict[int, float]], m: int) -> np.ndarray:
+    """T (16, m) with out_i = Σ_jk T[4j + k, i] p_j q_k for {(j, k): {i: coefficient}}."""
+    out = np.zeros((16, m))
+    for (j, k), terms in coefficients.items():
+        for i, c in terms.items():
+            out[4 * j + k, i] = c
+    return out
+
+
+#: p ⊗ q (Sola eq. 12) and R(q) (Sola eq. 115) as bilinear forms of the quaternions' components,
+#: so that a stack of them is one outer product and one matrix product.
+_QMUL = _bilinear({(0, 0): {0: 1}, (1, 1): {0: -1}, (2, 2): {0: -1}, (3, 3): {0: -1},
+                   (0, 1): {1: 1}, (1, 0): {1: 1}, (2, 3): {1: 1}, (3, 2): {1: -1},
+                   (0, 2): {2: 1}, (1, 3): {2: -1}, (2, 0): {2: 1}, (3, 1): {2: 1},
+                   (0, 3): {3: 1}, (1, 2): {3: 1}, (2, 1): {3: -1}, (3, 0): {3: 1}}, 4)
+_QDCM = _bilinear({(0, 0): {0: 1, 4: 1, 8: 1}, (1, 1): {0: 1, 4: -1, 8: -1},
+                   (2, 2): {0: -1, 4: 1, 8: -1}, (3, 3): {0: -1, 4: -1, 8: 1},
+                   (1, 2): {1: 2, 3: 2}, (0, 3): {1: -2, 3: 2},
+                   (1, 3): {2: 2, 6: 2}, (0, 2): {2: 2, 6: -2},
+                   (2, 3): {5: 2, 7: 2}, (0, 1): {5: -2, 7: 2}}, 9)
+
+
 def quat_multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product p ⊗ q (Sola eq. 12), shape (..., 4)."""
-    pw, px, py, pz = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
-    qw, qx, qy, qz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack([pw * qw - px * qx - py * qy - pz * qz,
-                     pw * qx + px * qw + py * qz - pz * qy,
-                     pw * qy - px * qz + py * qw + pz * qx,
-                     pw * qz + px * qy - py * qx + pz * qw], -1)
+    pq = np.asarray(p, dtype=float)[..., :, None] * np.asarray(q, dtype=float)[..., None, :]
+    return pq.reshape(pq.shape[:-2] + (16,)) @ _QMUL
+
+
+def _sum3(a: np.ndarray) -> np.ndarray:
+    """Σ over the last axis (length 3) of a, keeping it (..., 1)."""
+    return a @ _ONES3
+
+
+_ONES3 = np.ones((3, 1))
+_TINY = 1e-300
 
 
 def quat_exp(theta: np.ndarray) -> np.ndarray:
-    """q{θ} = [cos(|θ|/2), sin(|θ|/2) θ/|θ|] (Sola eq. 101), shape (..., 4)."""
+    """q{θ} = [cos(|θ|/2), sin(|θ|/2) θ/|θ|] (Sola eq. 101), shape (..., 4); sin(|θ|/2)/|θ| is
+    exact in floating point down to |θ| = 0, where it multiplies θ = 0."""
     theta = np.asarray(theta, dtype=float)
-    angle = np.linalg.norm(theta, axis=-1, keepdims=True)
+    angle = np.sqrt(_sum3(theta * theta))
     half = 0.5 * angle
-    # sin(x/2)/x, with its Taylor series near 0
-    k = np.where(angle > _SMALL, np.sin(half) / np.maximum(angle, _SMALL), 0.5 - angle**2 / 48.0)
-    return np.concatenate([np.cos(half), k * theta], -1)
+    return np.concatenate([np.cos(half), np.sin(half) / np.maximum(angle, _TINY) * theta], -1)
 
 
 def quat_log(q: np.ndarray) -> np.ndarray:
     """Rotation vector θ of a unit quaternion (Sola eq. 105), the shorter rotation (|θ| ≤ π)."""
     q = np.asarray(q, dtype=float)
-    q = np.where(q[..., :1] < 0.0, -q, q)
+    q = q * np.copysign(1.0, q[..., :1])
     w, v = q[..., :1], q[..., 1:]
-    s = np.linalg.norm(v, axis=-1, keepdims=True)
-    angle = 2.0 * np.arctan2(s, w)
-    k = np.where(s > _SMALL, angle / np.maximum(s, _SMALL), 2.0 / np.maximum(w, _SMALL))
-    return k * v
+    s = np.sqrt(_sum3(v * v))
+    return (2.0 * np.arctan2(s, w) / np.maximum(s, _TINY)) * v
 
 
 def quat_to_dcm(q: np.ndarray) -> np.ndarray:
     """R(q) of a unit quaternion (Sola eq. 115): for q_{I←B}, R = R_{I←B} = C_{B←I}ᵀ."""
     q = np.asarray(q, dtype=float)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    out = np.empty(q.shape[:-1] + (3, 3))
-    out[..., 0, 0] = w * w + x * x - y * y - z * z
-    out[..., 0, 1] = 2.0 * (x * y - w * z)
-    out[..., 0, 2] = 2.0 * (x * z + w * y)
-    out[..., 1, 0] = 2.0 * (x * y + w * z)
-    out[..., 1, 1] = w * w - x * x + y * y - z * z
-    out[..., 1, 2] = 2.0 * (y * z - w * x)
-    out[..., 2, 0] = 2.0 * (x * z - w * y)
-    out[..., 2, 1] = 2.0 * (y * z + w * x)
-    out[..., 2, 2] = w * w - x * x - y * y + z * z
-    return out
+    qq = q[..., :, None] * q[..., None, :]
+    return (qq.reshape(q.shape[:-1] + (16,)) @ _QDCM).reshape(q.shape[:-1] + (3, 3))
 
 
 def dcm_to_quat(r: np.ndarray) -> np.ndarray:
@@ -96,21 +110,31 @@ def so3_log(r: np.ndarray) -> np.ndarray:
     return quat_log(dcm_to_quat(r))
 
 
+def skew(a: np.ndarray) -> np.ndarray:
+    """[a]_× (..., 3, 3) of vectors a (..., 3): [a]_× b = a × b."""
+    a = np.asarray(a, dtype=float)
+    out = np.zeros(a.shape[:-1] + (3, 3))
+    out[..., _SKEW_ROWS, _SKEW_COLS] = a[..., _SKEW_SRC] * _SKEW_SIGN
+    return out
+
+
+_SKEW_ROWS, _SKEW_COLS = np.array([0, 0, 1, 1, 2, 2]), np.array([1, 2, 0, 2, 0, 1])
+_SKEW_SRC, _SKEW_SIGN = np.array([2, 1, 2, 0, 1, 0]), np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+
+
 def right_jacobian(theta: np.ndarray) -> np.ndarray:
     """Right Jacobian of SO(3): Exp(θ + δθ) ≈ Exp(θ) Exp(J_r(θ) δθ) (Sola eq. 183),
-    J_r = I − a [θ]_× + b [θ]_×² with a = (1 − cos|θ|)/|θ|², b = (|θ| − sin|θ|)/|θ|³, and
-    [θ]_×² = θθᵀ − |θ|² I; one vector (series for a, b below |θ| = 1e-4)."""
-    x, y, z = np.asarray(theta, dtype=float).tolist()
-    n2 = x * x + y * y + z * z
-    if n2 < 1e-8:
-        a, b = 0.5 - n2 / 24.0, 1.0 / 6.0 - n2 / 120.0
-    else:
-        n = n2 ** 0.5
-        a, b = (1.0 - np.cos(n)) / n2, (n - np.sin(n)) / (n2 * n)
-    d = 1.0 - b * n2
-    return np.array([[d + b * x * x, a * z + b * x * y, -a * y + b * x * z],
-                     [-a * z + b * x * y, d + b * y * y, a * x + b * y * z],
-                     [a * y + b * x * z, -a * x + b * y * z, d + b * z * z]])
+    J_r = I − a [θ]_× + b [θ]_×² with a = (1 − cos|θ|)/|θ|² = ½ (sin(|θ|/2)/(|θ|/2))²,
+    b = (|θ| − sin|θ|)/|θ|³, and [θ]_×² = θθᵀ − |θ|² I; shape (..., 3, 3) of θ (..., 3). In
+    these forms a has no cancellation and b's (absolute error 1e-16/|θ|²) multiplies |θ|², so
+    no series is needed; at θ = 0 both multiply zero."""
+    theta = np.asarray(theta, dtype=float)
+    n2 = _sum3(theta * theta)[..., None]
+    n = np.sqrt(n2)
+    sh = np.sin(0.5 * n) / np.maximum(0.5 * n, _TINY)
+    b = (n - np.sin(n)) / np.maximum(n2 * n, _TINY)
+    return ((1.0 - b * n2) * np.eye(3) - (0.5 * sh * sh) * skew(theta)
+            + b * (theta[..., :, None] * theta[..., None, :]))
 
 
 # -- single-vector fast paths for the filter's per-tick work (numpy's per-call overhead, not
