@@ -78,6 +78,7 @@ _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
 _E3 = np.array([0.0, 0.0, 1.0])
 _I3, _IN = np.eye(3), np.eye(NE)
 _DIAG3, _DIAG6 = np.arange(3), np.arange(6)
+_IX_G, _ONES = np.ix_(_COLS_G, _COLS_G), np.ones(12)
 
 
 def error_matrix(e: np.ndarray) -> np.ndarray:
@@ -333,11 +334,24 @@ def error_state(s: FilterState, r: np.ndarray, v: np.ndarray, q: np.ndarray,
 
 def nees(err: np.ndarray, P: np.ndarray) -> float:
     """Normalised estimation error squared εᵀ P⁻¹ ε (χ² with len(ε) degrees of freedom for a
-    consistent filter), solved on the correlation matrix D⁻½ P D⁻½ (D = diag P): the states'
-    variances span 25 orders of magnitude."""
+    consistent filter; :func:`nees_pair`)."""
+    return nees_pair(err, P, len(err))[0]
+
+
+def nees_pair(err: np.ndarray, P: np.ndarray, k: int) -> tuple[float, float]:
+    """NEES εᵀ P⁻¹ ε of the whole ε and of its first k components with their block of P, from
+    one factorisation: with the correlation matrix C = D⁻½ P D⁻½ = L Lᵀ (D = diag P; the
+    states' variances span 25 orders of magnitude) and w = L⁻¹ D⁻½ ε, the NEES is |w|², and
+    since L's leading k×k block is the factor of C's, that of the first k is |w_{:k}|²."""
     d = 1.0 / np.sqrt(np.diag(P))
     z = err * d
-    return float(z @ np.linalg.solve(P * np.outer(d, d), z))
+    C = P * np.outer(d, d)
+    try:
+        w = np.linalg.solve(np.linalg.cholesky(C), z)
+    except np.linalg.LinAlgError:  # not positive definite in floating point: solve each
+        return (float(z @ np.linalg.solve(C, z)),
+                float(z[:k] @ np.linalg.solve(C[:k, :k], z[:k])))
+    return float(w @ w), float(w[:k] @ w[:k])
 
 
 class MEKF:
@@ -505,8 +519,8 @@ class MEKF:
         om = euler_rates_matrix(euler)
         std = np.zeros(13)
         std[1:7] = np.sqrt(P_diag[:6])
-        std[7:10] = np.sqrt(np.einsum("ij,jk,ik->i", om, s.P[DTH, DTH], om))
-        p_w = np.einsum("ij,jk,ik->i", hw, s.P[np.ix_(_COLS_G, _COLS_G)], hw)
+        std[7:10] = np.sqrt(((om @ s.P[DTH, DTH]) * om) @ _ONES[:3])
+        p_w = ((hw @ s.P[_IX_G]) * hw) @ _ONES
         std[10:13] = np.sqrt(p_w + self.noise.gyro_noise_density ** 2 / dt_imu)
         x = np.concatenate([[mass], s.r, s.v, euler, omega])
         return NavigationEstimate(s.t, x, P_diag, std, innovations)

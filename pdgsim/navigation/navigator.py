@@ -19,7 +19,6 @@ import math
 
 import numpy as np
 
-from guidance.attitude import dcm_body_from_inertial
 from pdgsim.config.navigation import NavigationSettings
 from pdgsim.errors import BadInput
 from pdgsim.navigation.mekf import (
@@ -30,9 +29,9 @@ from pdgsim.navigation.mekf import (
     NavigationEstimate,
     error_parameters,
     error_state,
-    nees,
+    nees_pair,
 )
-from pdgsim.navigation.rotations import dcm_to_quat, quat_exp, quat_multiply
+from pdgsim.navigation.rotations import quat_exp, quat_multiply
 from pdgsim.navigation.sensors import (
     DopplerVelocimeter,
     Imu,
@@ -40,7 +39,7 @@ from pdgsim.navigation.sensors import (
     PositionFix,
     RadarAltimeter,
 )
-from pdgsim.navigation.truth_path import interpolate_truth
+from pdgsim.navigation.truth_path import interpolate_truth, quat_from_euler
 
 _TOL = 1e-9
 
@@ -61,7 +60,7 @@ class _Clock:
 def _truth(x: np.ndarray, accel: np.ndarray) -> tuple:
     """(r_I, v_I, q_{I←B}, ω_B, a_I) of a DESIGN.md state and its acceleration."""
     x = np.asarray(x, dtype=float)
-    q = dcm_to_quat(dcm_body_from_inertial(x[7:10]).T)
+    q = quat_from_euler(x[7:10])
     return x[1:4].copy(), x[4:7].copy(), q, x[10:13].copy(), np.asarray(accel, dtype=float)
 
 
@@ -228,5 +227,4 @@ class Navigator:
     def nees(self, x_true: np.ndarray) -> tuple[float, float]:
         """NEES of the whole error state (33 degrees of freedom) and of the navigation states
         δr, δv, δθ (9) against the truth ``x_true`` (:meth:`error`)."""
-        e, P = self.error(x_true), self.filter.state.P
-        return nees(e, P), nees(e[:9], P[:9, :9])
+        return nees_pair(self.error(x_true), self.filter.state.P, 9)

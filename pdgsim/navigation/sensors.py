@@ -102,26 +102,25 @@ class Imu:
         self.accel_errors = _error_matrix(rng, s.accel_scale_factor_ppm, s.accel_misalignment_rad)
         self.gyro_errors = _error_matrix(rng, s.gyro_scale_factor_ppm, s.gyro_misalignment_rad)
 
-    def _walk(self, bias: np.ndarray, density: float, n: int, h: float) -> np.ndarray:
-        steps = self.rng.normal(0.0, density * np.sqrt(h), (n, 3))
-        return bias + np.cumsum(steps, axis=0)
-
     def measure(self, path: TruthPath) -> ImuSamples:
-        """Outputs over the n intervals of ``path`` (the biases walk on)."""
+        """Outputs over the n intervals of ``path`` (the biases walk on). The draws of one call,
+        in order: the accelerometer's and the gyro's bias steps, then their white noise, (n, 3)
+        each."""
         n = len(path.t) - 1
         h = float(path.t[1] - path.t[0])
         c_prev = quat_to_dcm(path.q[:-1])  # R_{I←B} at each interval start
         dv = (path.v[1:] - path.v[:-1]) / h - self.gravity
-        f_true = np.einsum("nji,nj->ni", c_prev, dv)
+        f_true = (dv[:, None, :] @ c_prev)[:, 0]  # C_j−1ᵀ Δv
         w_true = quat_log(quat_multiply(path.q[:-1] * _CONJ, path.q[1:])) / h
-        b_a = self._walk(self.accel_bias, self.accel_rw, n, h)
-        b_g = self._walk(self.gyro_bias, self.gyro_rw, n, h)
-        self.accel_bias, self.gyro_bias = b_a[-1].copy(), b_g[-1].copy()
         sd = 1.0 / np.sqrt(h)
-        f_m = f_true @ self.accel_errors.T + b_a + self.rng.normal(0.0, self.accel_noise * sd,
-                                                                   (n, 3))
-        w_m = w_true @ self.gyro_errors.T + b_g + self.rng.normal(0.0, self.gyro_noise * sd,
-                                                                  (n, 3))
+        draws = self.rng.standard_normal((4, n, 3)) * np.array(
+            [self.accel_rw * np.sqrt(h), self.gyro_rw * np.sqrt(h), self.accel_noise * sd,
+             self.gyro_noise * sd])[:, None, None]
+        walk = np.cumsum(draws[:2], axis=1)
+        b_a, b_g = self.accel_bias + walk[0], self.gyro_bias + walk[1]
+        self.accel_bias, self.gyro_bias = b_a[-1].copy(), b_g[-1].copy()
+        f_m = f_true @ self.accel_errors.T + b_a + draws[2]
+        w_m = w_true @ self.gyro_errors.T + b_g + draws[3]
         return ImuSamples(t=path.t[1:].copy(), dt=h, specific_force=f_m, angular_rate=w_m)
 
     def measure_rate(self, omega: np.ndarray, h: float) -> np.ndarray:

@@ -15,12 +15,14 @@ model measures this path, so the filter sees motion consistent with the plant's 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from guidance.attitude import dcm_body_from_inertial
-from pdgsim.navigation.rotations import dcm_to_quat, quat_exp, quat_log, quat_multiply
+from pdgsim.navigation.rotations import quat_exp, quat_log, quat_multiply
+
+_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
 
 
 @dataclass(frozen=True)
@@ -46,13 +48,31 @@ class TruthPath:
 
 
 def quat_from_euler(euler: np.ndarray) -> np.ndarray:
-    """q_{I←B} of Euler 3-2-1 angles: the quaternion of C_{B←I}(Θ)ᵀ (thesis eq. 3.2)."""
-    return dcm_to_quat(dcm_body_from_inertial(np.asarray(euler, dtype=float)).T)
+    """q_{I←B} of Euler 3-2-1 angles, the quaternion of C_{B←I}(Θ)ᵀ (thesis eq. 3.2), with
+    w ≥ 0: R_{I←B} = R3(ψ)ᵀ R2(θ)ᵀ R1(φ)ᵀ, rotations about z, y, x by ψ, θ, φ, so
+    q = q_z(ψ) ⊗ q_y(θ) ⊗ q_x(φ) multiplied out (one vector)."""
+    phi, theta, psi = (0.5 * float(a) for a in euler)
+    sp, cp, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    ss, cs = math.sin(psi), math.cos(psi)
+    q = np.array([cp * ct * cs + sp * st * ss, sp * ct * cs - cp * st * ss,
+                  cp * st * cs + sp * ct * ss, cp * ct * ss - sp * st * cs])
+    return -q if q[0] < 0.0 else q
 
 
-def _hermite(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    s2, s3 = s * s, s * s * s
-    return 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
+def _basis(n: int) -> np.ndarray:
+    """[h00, h10, h01, h11, 1 − s, s] (n + 1, 6) at s = 0, 1/n, …, 1 (cached per n)."""
+    out = _BASES.get(n)
+    if out is None:
+        s = np.linspace(0.0, 1.0, n + 1)
+        s2, s3 = s * s, s * s * s
+        out = np.stack([2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2,
+                        1.0 - s, s], 1)
+        out.flags.writeable = False
+        _BASES[n] = out
+    return out
+
+
+_BASES: dict[int, np.ndarray] = {}
 
 
 def interpolate_truth(t_a: float, t_b: float, state_a: tuple, state_b: tuple,
@@ -71,17 +91,18 @@ def interpolate_truth(t_a: float, t_b: float, state_a: tuple, state_b: tuple,
     r_a, v_a, q_a, w_a, acc_a = state_a
     r_b, v_b, q_b, w_b, acc_b = state_b
     T = t_b - t_a
-    s = np.linspace(0.0, 1.0, n + 1)[:, None]
-    h00, h10, h01, h11 = _hermite(s)
-    q_a_inv = q_a * np.array([1.0, -1.0, -1.0, -1.0])
-    delta = quat_log(quat_multiply(q_a_inv, q_b))
-    phi = h10 * T * w_a + h01 * delta + h11 * T * w_b
-    q = quat_multiply(np.broadcast_to(q_a, (n + 1, 4)), quat_exp(phi))
+    delta = quat_log(quat_multiply(q_a * _CONJ, q_b))
+    zero = np.zeros(3)
+    # rows: the coefficients of h00, h10, h01, h11, 1 − s, s; columns: r, v, φ, ω
+    coef = np.concatenate([np.concatenate([r_a, v_a, zero, zero]),
+                           T * np.concatenate([v_a, acc_a, w_a, zero]),
+                           np.concatenate([r_b, v_b, delta, zero]),
+                           T * np.concatenate([v_b, acc_b, w_b, zero]),
+                           np.concatenate([zero, zero, zero, w_a]),
+                           np.concatenate([zero, zero, zero, w_b])]).reshape(6, 12)
+    basis = _basis(n)
+    out = basis @ coef
+    q = quat_multiply(q_a, quat_exp(out[:, 6:9]))
     q[0], q[-1] = q_a, q_b  # exact ends (rounding of Exp∘Log)
-    return TruthPath(
-        t=t_a + T * s[:, 0],
-        r=h00 * r_a + h10 * T * v_a + h01 * r_b + h11 * T * v_b,
-        v=h00 * v_a + h10 * T * acc_a + h01 * v_b + h11 * T * acc_b,
-        q=q,
-        omega=(1.0 - s) * w_a + s * w_b,
-    )
+    return TruthPath(t=t_a + T * basis[:, 5], r=out[:, 0:3], v=out[:, 3:6], q=q,
+                     omega=out[:, 9:12])
