@@ -72,6 +72,8 @@ _E_INDEX = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 
 _E_ROWS = np.array([i for i, _ in _E_INDEX])
 _E_COLS = np.array([j for _, j in _E_INDEX])
 _E_BLOCK = np.arange(3, 12)
+_E_MATRIX = np.zeros((9, 9))  # e @ _E_MATRIX is E row-major
+_E_MATRIX[np.arange(9), 3 * _E_ROWS + _E_COLS] = 1.0
 #: Error-state columns the accelerometer and the gyro terms act on: (b, e) of each.
 _COLS_A, _COLS_G = np.r_[9:12, 15:24], np.r_[12:15, 24:33]
 _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
@@ -85,9 +87,7 @@ def error_matrix(e: np.ndarray) -> np.ndarray:
     """E (3, 3) = diag(s) + M of the parameters e = [s_x, s_y, s_z, m_xy, m_xz, m_yx, m_yz, m_zx,
     m_zy] (Groves 2013, "Principles of GNSS, Inertial, and Multisensor Integrated Navigation
     Systems", 2nd ed., eq. 4.16: the sensor reads (I + E) times the true input)."""
-    out = np.zeros((3, 3))
-    out[_E_ROWS, _E_COLS] = e
-    return out
+    return (np.asarray(e, dtype=float) @ _E_MATRIX).reshape(3, 3)
 
 
 def error_parameters(E: np.ndarray) -> np.ndarray:

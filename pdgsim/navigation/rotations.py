@@ -113,13 +113,12 @@ def so3_log(r: np.ndarray) -> np.ndarray:
 def skew(a: np.ndarray) -> np.ndarray:
     """[a]_× (..., 3, 3) of vectors a (..., 3): [a]_× b = a × b."""
     a = np.asarray(a, dtype=float)
-    out = np.zeros(a.shape[:-1] + (3, 3))
-    out[..., _SKEW_ROWS, _SKEW_COLS] = a[..., _SKEW_SRC] * _SKEW_SIGN
-    return out
+    return (a @ _SKEW).reshape(a.shape[:-1] + (3, 3))
 
 
-_SKEW_ROWS, _SKEW_COLS = np.array([0, 0, 1, 1, 2, 2]), np.array([1, 2, 0, 2, 0, 1])
-_SKEW_SRC, _SKEW_SIGN = np.array([2, 1, 2, 0, 1, 0]), np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+#: [a]_× = (a @ _SKEW) as a row-major 3×3: entry (i, j) is ε_ikj a_k.
+_SKEW = np.zeros((3, 9))
+_SKEW[2, 1], _SKEW[1, 2], _SKEW[2, 3], _SKEW[0, 5], _SKEW[1, 6], _SKEW[0, 7] = -1, 1, 1, -1, -1, 1
 
 
 def right_jacobian(theta: np.ndarray) -> np.ndarray:
