@@ -33,7 +33,7 @@ from pdgsim.navigation.rotations import (
     so3_exp,
     so3_log,
 )
-from pdgsim.navigation.sensors import ImuSample
+from pdgsim.navigation.sensors import ImuSample, Measurement
 from pdgsim.navigation.truth_path import quat_from_euler
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -338,6 +338,52 @@ def test_filter_converges_on_a_constant_bias():
     assert np.all(np.diff(sd_t, axis=0) <= 1e-12 * sd_t[:-1])
     est_ba = b_a - err[9:12]
     assert np.all(np.abs(est_ba - b_a) < 0.5 * np.abs(b_a))  # learnt, not just bounded
+
+
+def test_delayed_fix_by_cloning_is_the_replayed_filter():
+    """A fix of the instant t_m arriving 0.5 s (100 IMU ticks, with 20 Hz altimeter and
+    velocimeter updates) later, applied to a position clone of t_m, gives the estimate and
+    covariance of applying it at t_m and replaying the ticks and updates after it (Larsen et
+    al. 1998's recalculation), up to the linearisation points of the steps between (the replay
+    relinearises about the fix-corrected state): within 1e-3 σ and 1e-3 of each variance."""
+    rng = np.random.default_rng(9)
+    s = NavigationSettings(mode="ekf")
+    nav = Navigator(s, GRAVITY, RATE, np.random.default_rng(0))
+    x, acc = descent(0.0)
+    nav.step(0.0, x, acc)
+    start = nav.filter.state
+    dt, n = 1.0 / s.imu_rate_hz, 100
+    f_m = rng.normal(0.0, 0.3, (n, 3)) + [0.4, 0.1, 10.4]
+    w_m = rng.normal(0.0, 0.02, (n, 3))
+    fix = Measurement("fix", start.t, start.r + rng.normal(0.0, 3.0, 3), np.full(3, 3.0))
+    alt = [Measurement("altimeter", 0.0, np.array([300.0 - 0.15 * k]), np.array([6.0]))
+           for k in range(n // 10)]
+    vel = [Measurement("velocimeter", 0.0, rng.normal(0.0, 0.1, 3) + [-2.0, 1.0, -15.0],
+                       np.full(3, 0.1)) for k in range(n // 10)]
+
+    def fly_ticks(f: mekf.MEKF) -> None:
+        for k in range(n // 10):
+            f.propagate_many(f_m[10 * k:10 * k + 10], w_m[10 * k:10 * k + 10], dt)
+            f.update_altimeter(alt[k])
+            f.update_velocimeter(vel[k])
+
+    cloned = mekf.MEKF(start, GRAVITY, nav.filter.noise)
+    cloned.clone_position(fix.t)
+    fly_ticks(cloned)
+    inn = cloned.update_position(fix)
+    assert inn.t == fix.t and cloned.clone_times == ()
+    replayed = mekf.MEKF(start, GRAVITY, nav.filter.noise)
+    replayed.update_position(fix)
+    fly_ticks(replayed)
+    a, b = cloned.state, replayed.state
+    err = error_state(b, a.r, a.v, a.q, a.accel_bias, a.gyro_bias, a.accel_errors,
+                      a.gyro_errors)
+    sd = np.sqrt(np.diag(b.P))
+    assert np.all(np.abs(err) <= 1e-3 * sd), np.abs(err / sd).max()
+    np.testing.assert_allclose(np.diag(a.P), np.diag(b.P), rtol=1e-3)
+    unfixed = mekf.MEKF(start, GRAVITY, nav.filter.noise)
+    fly_ticks(unfixed)
+    assert np.abs(a.r - unfixed.state.r).max() > 0.1  # the fix moved the estimate
 
 
 def test_same_seed_same_estimates():
