@@ -93,8 +93,8 @@ class NavigationSettings:
     fix_noise_m : float
         Position-fix noise, 1σ per inertial axis, m (LVS).
     fix_latency_s : float
-        Delay between the instant a fix describes and its arrival, s (processed by replaying the
-        filter from that instant: :class:`pdgsim.navigation.navigator.Navigator`).
+        Delay between the instant a fix describes and its arrival, s (processed against a clone
+        of the position error of that instant: :class:`pdgsim.navigation.mekf.MEKF`).
     initial_position_sigma_m, initial_velocity_sigma, initial_attitude_sigma_deg : float
         1σ per axis of the initial estimate error (drawn per run) and of the initial covariance.
     """
