@@ -214,6 +214,36 @@ def test_ctrl_c_exits_130_with_a_closed_log(tmp_path) -> None:
     assert 2 <= len(states) < len(full) and states == full[: len(states)]
 
 
+def test_ctrl_c_during_a_write_is_raised_after_it_and_the_log_closes_whole(tmp_path,
+                                                                           monkeypatch) -> None:
+    """The race behind the Ctrl-C test's rare torn logs on a loaded machine: a SIGINT that
+    arrives inside the MCAP writer (here: delivered as ``add_message`` starts) is raised once the
+    message is written, so the log the run loop then closes is complete and holds it."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        out = tmp_path / "held.mcap"
+        logger = RunLogger(out, {"scenario": "", "seed": "0", "plant": "p", "controller": "c",
+                                 "version": "0"})
+        real = logger._writer.add_message
+
+        def interrupted(*args, **kwargs):
+            signal.raise_signal(signal.SIGINT)  # its Python handler runs before the next line
+            return real(*args, **kwargs)
+
+        logger.state(0.0, np.zeros(13))
+        monkeypatch.setattr(logger._writer, "add_message", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            logger.state(0.1, np.ones(13))
+        monkeypatch.setattr(logger._writer, "add_message", real)
+        logger.close()
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    log = read_run(out)
+    assert log.complete and log.error is None
+    assert [m["x"][0] for m in log.topic("/pdg/state")] == [0.0, 1.0]
+
+
 def test_messages_validate_against_their_schemas(disturbed_run) -> None:
     import jsonschema  # a test dependency (pyproject [test] extra): a failure, never a skip
 
