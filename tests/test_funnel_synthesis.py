@@ -245,21 +245,6 @@ def test_window_refinement_keeps_the_checks_and_never_shrinks_the_entry(small_ca
     assert np.linalg.slogdet(ref.Q[0])[1] >= np.linalg.slogdet(res.Q[0])[1] - 1e-3
 
 
-def test_one_thread_gives_the_same_funnel(small_case):
-    """``funnel.threads`` (default 2) runs the search's solves and the final checks side by
-    side, the bisection's next step started before the current one is known: with one thread
-    (every solve in turn, none started in advance) the funnel, its γ and its iteration table
-    are the same."""
-    _scenario, plan, ref = small_case
-    sc = load_scenario(SCENARIO, [*SMALL, "funnel.threads=1"])
-    res = synthesize_for_plan(plan, sc, verbose=False)
-    assert np.array_equal(res.Q, ref.Q) and np.array_equal(res.Y, ref.Y)
-    assert np.array_equal(res.gamma, ref.gamma) and res.validity == ref.validity
-    assert [(r.iteration, r.status, r.solver_iterations) for r in res.iterations] == [
-        (r.iteration, r.status, r.solver_iterations) for r in ref.iterations]
-    assert res.decay.worst_decay == ref.decay.worst_decay
-
-
 def test_rate_lmis_keep_the_rate_limits_with_a_larger_entry_than_scaling(small_case):
     """``funnel.rate_limits = "lmi"``: the law's command rate (3.17) in the SDP, about the last
     funnel's gain, then the scaling for what is left. The funnel carries both certificates, its
@@ -282,17 +267,26 @@ def test_warm_start_from_the_funnels_own_c_gives_it_in_one_channel_solve(small_c
     funnel (``FunnelResult.c_nodes``), the search solves that SDP and 3/4 of it; the first meets
     the check, so the funnel is the same bit for bit (or, where 3/4 c meets it too, that one,
     no smaller), with its certificates, after two channel solves; a warm start that misses
-    (c = 0 at every node) falls back to the bisection and returns a funnel that passes the
-    same checks."""
+    (c = 0 at every node) falls back to the bisection and returns the
+    same funnel as the cold synthesis, bit for bit.
+
+    The fallback is flown with ``funnel.threads = 1`` (every solve in turn, none started in
+    advance; the default 2 runs the search's solves and the final checks side by side, the
+    bisection's next step started before the current one is known): its funnel, γ, validity,
+    decay check and iteration table (less the warm start's row) are those of the default
+    two-thread synthesis, so one synthesis checks both (it was two, ~30 s each)."""
+    import dataclasses
+
     from guidance.funnel.synthesis import synthesize_funnel
     from pdgsim.planning.funnel import funnel_settings
 
     scenario, plan, ref = small_case
     assert ref.c_nodes is not None and ref.c_nodes.shape == (5,) and np.all(ref.c_nodes > 0)
 
-    def synth(warm):
+    def synth(warm, **settings):
         return synthesize_funnel(plan.t, plan.x, plan.u, scenario.vehicle, scenario.environment,
-                                 scenario.constraints, funnel_settings(scenario),
+                                 scenario.constraints,
+                                 dataclasses.replace(funnel_settings(scenario), **settings),
                                  seed=scenario.seed, warm_c=warm)
 
     res = synth(ref.c_nodes)
@@ -303,5 +297,10 @@ def test_warm_start_from_the_funnels_own_c_gives_it_in_one_channel_solve(small_c
         np.testing.assert_allclose(res.c_nodes, 0.75 * ref.c_nodes, rtol=1e-9)
         assert np.linalg.slogdet(res.Q[0])[1] >= np.linalg.slogdet(ref.Q[0])[1] - 1e-3
     assert len(res.iterations) in (2, 3) and "warm" in res.validity  # γ = 0, the warm c, 3/4 c
-    cold = synth(np.zeros(5))
+    cold = synth(np.zeros(5), threads=1)
     assert cold.invariant and cold.certificate.passed and cold.decay.worst_decay <= 0.0
+    assert np.array_equal(cold.Q, ref.Q) and np.array_equal(cold.Y, ref.Y)
+    assert np.array_equal(cold.gamma, ref.gamma) and cold.validity == ref.validity
+    assert cold.decay.worst_decay == ref.decay.worst_decay
+    rows = [(r.status, r.solver_iterations) for r in cold.iterations]
+    assert rows[:1] + rows[2:] == [(r.status, r.solver_iterations) for r in ref.iterations]
