@@ -25,6 +25,7 @@ from pdgsim.cli import main
 from pdgsim.config.scenario import load_scenario
 from pdgsim.files.log import RunLogger
 from pdgsim.files.planfile import save_plan
+from pdgsim.foxglove import live as live_module
 from pdgsim.foxglove.live import LatchedScene, LiveView
 from tests.conftest import ROOT, SCENARIOS
 from tests.test_runner import hand_plan
@@ -212,6 +213,39 @@ def test_late_subscribers_get_the_scene_and_the_events_written_before_they_came(
     assert log_time == 500_000_000  # the replay goes out at the latest log time
     assert [(t, json.loads(d)["event"]) for t, d in events.messages["/pdg/events"]] == [
         (500_000_000, "touchdown")]
+
+
+def test_an_event_written_as_the_first_viewer_subscribes_reaches_it_once(tmp_path,
+                                                                        monkeypatch) -> None:
+    """The SDK starts sending a channel to a client before it calls ``on_subscribe`` (which also
+    waits for the GIL): an event written in between must not reach the viewer both live and in
+    the replay of the events so far. The test holds the callback back to force that order."""
+    callback_may_run = threading.Event()
+    original = live_module._ReplayOnSubscribe.on_subscribe
+
+    def held_back(self, client, channel) -> None:
+        assert callback_may_run.wait(10.0)
+        original(self, client, channel)
+    monkeypatch.setattr(live_module._ReplayOnSubscribe, "on_subscribe", held_back)
+    with LiveView(0) as live, RunLogger(tmp_path / "r.mcap", {"version": "test"},
+                                        sinks=(live,)) as logger:
+        logger.event(0.1, "touchdown")  # before any viewer: it gets this one in the replay
+        got: list[Received] = []
+        viewer = threading.Thread(target=lambda: got.append(
+            asyncio.run(watch(live.url, 20.0, topics={"/pdg/events"}))))
+        viewer.start()
+        events = live._channels["/pdg/events"]
+        for _ in range(1000):  # until the SDK has the subscription (its callback held back)
+            if events.has_sinks():
+                break
+            threading.Event().wait(0.01)
+        assert events.has_sinks()
+        logger.event(0.2, "end")  # subscribed, but on_subscribe has not run yet
+        callback_may_run.set()
+        live.linger(1.0)  # the logging thread serves the replay the callback asks for
+    viewer.join(20.0)
+    assert [(t, json.loads(d)["event"]) for t, d in got[0].messages["/pdg/events"]] == [
+        (100_000_000, "touchdown"), (200_000_000, "end")]
 
 
 def test_the_latched_scene_drops_what_was_deleted() -> None:

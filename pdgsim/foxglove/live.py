@@ -15,12 +15,22 @@ subscribing to ``/pdg/events`` gets the events so far (touchdown, fallback, end)
 callback only asks for a replay; the thread that logs does it, at its next message or while
 :meth:`LiveView.linger` waits, so every publication comes from one thread. The server binds
 127.0.0.1 only.
+
+Each event reaches the first viewer of ``/pdg/events`` exactly once, whatever the timing. The SDK
+sends a channel to a client as soon as it records the subscription and only then calls
+``on_subscribe`` (which must also wait for the GIL), so an event logged live in between would reach
+the viewer live and again in its replay. Events are therefore logged live only once a subscriber
+has been announced by ``on_subscribe``; the callback notes, under the same lock, how many events
+its replay owes. An event is either logged after the callback (live, not in the replay) or before
+it (in the replay, not live). The SDK's Python API cannot send to a single client, so a replay goes
+to every subscriber: a viewer already subscribed sees the events again when a second one subscribes.
 """
 
 from __future__ import annotations
 
 import json
 import queue
+import threading
 import time
 from typing import Any
 
@@ -36,6 +46,7 @@ except ImportError as exc:  # the optional extra is not installed
 HOST = "127.0.0.1"
 #: The topics latched for late subscribers: the scene's standing entities, every event.
 SCENE_TOPIC, EVENTS_TOPIC = "/pdg/scene", "/pdg/events"
+_LATCHED = (SCENE_TOPIC, EVENTS_TOPIC)
 #: The topic whose log times drive the server clock.
 CLOCK_TOPIC = "/pdg/state"
 #: Wall seconds :meth:`LiveView.close` gives the clients' send queues before it stops the server
@@ -73,14 +84,18 @@ class LatchedScene:
 
 
 class _ReplayOnSubscribe(ServerListener):
-    """Asks for a replay of a latched topic when a client subscribes to it."""
+    """Tells the live view when a client subscribes to a latched topic or leaves it."""
 
-    def __init__(self, requests: queue.SimpleQueue[str]) -> None:
-        self._requests = requests
+    def __init__(self, view: LiveView) -> None:
+        self._view = view
 
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
-        if channel.topic in (SCENE_TOPIC, EVENTS_TOPIC):
-            self._requests.put(channel.topic)
+        if channel.topic in _LATCHED:
+            self._view._subscribed(channel.topic)
+
+    def on_unsubscribe(self, client: Client, channel: ChannelView) -> None:
+        if channel.topic in _LATCHED:
+            self._view._unsubscribed(channel.topic)
 
 
 class LiveView:
@@ -104,13 +119,18 @@ class LiveView:
         self._channels: dict[str, Channel] = {}
         self._scene = LatchedScene()
         self._events: list[tuple[int, bytes]] = []
-        self._replays: queue.SimpleQueue[str] = queue.SimpleQueue()
+        #: (topic, number of events owed) per subscription announced by the SDK, not yet served.
+        self._replays: queue.SimpleQueue[tuple[str, int]] = queue.SimpleQueue()
+        #: Subscribers the SDK has announced, per latched topic.
+        self._subscribers = dict.fromkeys(_LATCHED, 0)
+        #: Makes an event's publication and a subscription's bookkeeping atomic with each other.
+        self._lock = threading.RLock()
         self._last_ns = 0
         self._closed = False
         try:
             self._server = foxglove.start_server(
                 name=name, host=HOST, port=port, context=self._context,
-                capabilities=[Capability.Time], server_listener=_ReplayOnSubscribe(self._replays))
+                capabilities=[Capability.Time], server_listener=_ReplayOnSubscribe(self))
         except RuntimeError as exc:  # the SDK reports a bind failure as FoxgloveError
             raise OSError(f"cannot serve on {HOST}:{port} ({exc})") from None
 
@@ -132,16 +152,19 @@ class LiveView:
         """Publish one logged message (the :class:`~pdgsim.files.log.MessageSink` hook)."""
         if self._closed:
             return
-        self._replay_if_asked()
-        channel = self._channels.get(topic) or self._advertise(topic, schema)
-        self._last_ns = max(self._last_ns, log_time_ns)
-        if topic == SCENE_TOPIC:
-            self._scene.update(json.loads(data))
-        elif topic == EVENTS_TOPIC:
-            self._events.append((log_time_ns, data))
-        channel.log(data, log_time=log_time_ns)
-        if topic == CLOCK_TOPIC:
-            self._server.broadcast_time(log_time_ns)
+        with self._lock:
+            self._replay_if_asked()
+            channel = self._channels.get(topic) or self._advertise(topic, schema)
+            self._last_ns = max(self._last_ns, log_time_ns)
+            if topic == SCENE_TOPIC:
+                self._scene.update(json.loads(data))
+            elif topic == EVENTS_TOPIC:
+                self._events.append((log_time_ns, data))
+                if not self._subscribers[EVENTS_TOPIC]:
+                    return  # a subscriber not yet announced gets it in its replay, only there
+            channel.log(data, log_time=log_time_ns)
+            if topic == CLOCK_TOPIC:
+                self._server.broadcast_time(log_time_ns)
 
     def linger(self, seconds: float, poll_s: float = 0.05) -> None:
         """Keep serving for ``seconds`` of wall time (replaying the scene to new subscribers);
@@ -149,7 +172,8 @@ class LiveView:
         end = time.monotonic() + seconds
         try:
             while not self._closed and time.monotonic() < end:
-                self._replay_if_asked()
+                with self._lock:
+                    self._replay_if_asked()
                 time.sleep(min(poll_s, max(0.0, end - time.monotonic())))
         except KeyboardInterrupt:
             pass
@@ -159,14 +183,16 @@ class LiveView:
         (idempotent)."""
         if self._closed:
             return
-        self._closed = True
         try:
             if self._channels:
-                time.sleep(DRAIN_S)
-            for channel in self._channels.values():
-                channel.close()
+                self.linger(DRAIN_S)  # still serving the replays asked for meanwhile
         finally:
-            self._server.stop()
+            self._closed = True
+            try:
+                for channel in self._channels.values():
+                    channel.close()
+            finally:
+                self._server.stop()
 
     def __enter__(self) -> LiveView:  # noqa: PYI034
         return self
@@ -174,18 +200,30 @@ class LiveView:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def _subscribed(self, topic: str) -> None:
+        """A client subscribed to a latched topic (the SDK's thread): ask for its replay, owing
+        it the events logged so far; the events after it go out live."""
+        with self._lock:
+            self._replays.put((topic, len(self._events)))
+            self._subscribers[topic] += 1
+
+    def _unsubscribed(self, topic: str) -> None:
+        with self._lock:
+            self._subscribers[topic] = max(0, self._subscribers[topic] - 1)
+
     def _replay_if_asked(self) -> None:
         """Publish the latched topics a client subscribed to since the last call: the standing
-        scene (at the latest log time) and the events so far (at their own)."""
-        asked: set[str] = set()
+        scene (at the latest log time) and the events its subscription is owed (at their own).
+        Called with the lock held."""
+        asked: dict[str, int] = {}
         while not self._replays.empty():
-            asked.add(self._replays.get_nowait())
+            topic, owed = self._replays.get_nowait()
+            asked[topic] = max(owed, asked.get(topic, 0))
         if SCENE_TOPIC in asked and (snapshot := self._scene.snapshot()) is not None:
             self._channels[SCENE_TOPIC].log(json.dumps(snapshot, separators=(",", ":")).encode(),
                                             log_time=self._last_ns)
-        if EVENTS_TOPIC in asked:
-            for log_time_ns, data in self._events:
-                self._channels[EVENTS_TOPIC].log(data, log_time=log_time_ns)
+        for log_time_ns, data in self._events[:asked.get(EVENTS_TOPIC, 0)]:
+            self._channels[EVENTS_TOPIC].log(data, log_time=log_time_ns)
 
     def _advertise(self, topic: str, schema: tuple[str, dict]) -> Channel:
         name, body = schema
