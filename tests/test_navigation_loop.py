@@ -154,13 +154,17 @@ def test_ekf_funnel_mpc_on_mujoco_lands_on_the_estimate_deterministically(small_
     """Funnel-MPC on MuJoCo flying on the MEKF estimate lands (criterion and the touchdown
     envelope); /pdg/estimate is schema-valid at every control sample; at touchdown the estimate's
     position, velocity and attitude errors lie within 3σ of its x_std; a second flight of the same
-    run is identical and another run index is not."""
+    run is identical and another run index is not (its first estimate, taken from 0.2 s flights
+    open loop on the analytic plant: the first estimate is the start state and run i's navigation
+    stream only, as the run 0 one of them shows)."""
     scenario, plan, _ = small_case
     sc = _ekf(scenario)
-    out = [tmp_path / f"ekf{k}.mcap" for k in range(3)]
+    out = [tmp_path / f"ekf{k}.mcap" for k in range(2)]
     res = run_scenario(sc, plan, "funnel-mpc", "mujoco", out[0])
     run_scenario(sc, plan, "funnel-mpc", "mujoco", out[1])
-    run_scenario(sc, plan, "funnel-mpc", "mujoco", out[2], run_index=1)
+    short = [tmp_path / f"short{i}.mcap" for i in range(2)]
+    for i, path in enumerate(short):
+        run_scenario(sc, hand_plan(sc, t_f=0.2, n=2), "open-loop", "analytic", path, run_index=i)
     log = read_run(out[0])
     m = run_metrics(log)
     td = res.touchdown
@@ -187,8 +191,9 @@ def test_ekf_funnel_mpc_on_mujoco_lands_on_the_estimate_deterministically(small_
     again = read_run(out[1])
     for topic in ("/pdg/state", "/pdg/control", "/pdg/estimate"):
         assert log.topic(topic) == again.topic(topic), topic
-    other = read_run(out[2])
-    assert other.topic("/pdg/estimate")[0]["x"] != est[0]["x"]
+    first = [read_run(path).topic("/pdg/estimate")[0] for path in short]
+    assert first[0] == est[0]  # the short flight's first estimate is the full flight's
+    assert first[1]["x"] != est[0]["x"]
 
 
 @pytest.mark.slow
