@@ -45,7 +45,7 @@ def test_funnel_planning_scenario_is_the_one_of_plan_funnel_and_of_the_thesis_fu
         assert getattr(sc.planner, key) == value
     assert plan_key(sc, True) == plan_key(load_scenario(FUNNEL), True)
     assert plan_key(load_flight_scenario(THESIS, [], funnel=False), False) != plan_key(sc, False)
-    assert scenario_problem(sc).planned.speed_max == pytest.approx(27.0)
+    assert scenario_problem(sc).planned.speed_max == pytest.approx(19.5)  # speed margin 0.35
     # an explicit margin (0 included) is the user's
     kept = load_flight_scenario(THESIS, ["planner.speed_margin=0.0"], funnel=True)
     assert kept.planner.speed_margin == 0.0 and kept.planner.gimbal_rate_margin == 0.25
@@ -64,7 +64,8 @@ def test_campaign_plans_a_funnel_only_when_flown_or_drawn_from(tmp_path, control
                         out_dir=tmp_path / "c", overrides=(f'campaign.initial="{initial}"',))
     prep = prepare(spec)
     assert prep.funnels == [funnel]
-    assert prep.scenarios[0].planner.speed_margin == (0.1 if funnel else 0.0)
+    margin = FUNNEL_PLANNER_MARGINS["speed_margin"] if funnel else 0.0
+    assert prep.scenarios[0].planner.speed_margin == margin
 
 
 def test_open_loop_campaign_gets_no_synthesis_and_no_failure_where_no_funnel_can_be_built(
