@@ -195,7 +195,10 @@ def test_ctrl_c_exits_130_with_a_closed_log(tmp_path) -> None:
     """SIGINT mid-run: exit 130, one line on stderr, and a log with its footer (complete) whose
     last event is ``end`` with reason ``interrupted``; its states are a prefix of the full run."""
     cmd, out, full = _live_run(tmp_path, "interrupted")
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # the child gets Ctrl-C as from a terminal even where this suite runs with SIGINT ignored (a
+    # shell's background job inherits SIG_IGN, and Python then installs no KeyboardInterrupt)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         _wait_for_flushed_states(proc, out, 2)
         proc.send_signal(signal.SIGINT)
