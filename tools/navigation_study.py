@@ -264,7 +264,7 @@ def study(directory: Path, out: Path) -> dict[str, Any]:
                 float(chi2.ppf(1 - (1 - BAND) / 2, NEES_DOF[key] * len(runs)) / len(runs))],
             "samples": int(sel.sum())}
     return {
-        "campaign": str(directory), "runs": len(rows),
+        "campaign": directory.name, "runs": len(rows),
         "landed": sum(r.get("landed", r["success"]) == "true" for r in rows),
         "success": sum(r["success"] == "true" for r in rows),
         "touchdown": {"runs": len(td),
