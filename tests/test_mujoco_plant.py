@@ -343,6 +343,20 @@ def test_drop_at_5_m_per_s_tilted_reports_touchdown_and_settles_upright():
     assert 19.5 < plant.state()[3] < 20.0
 
 
+def _brake_for(plant: MujocoPlant, x0: np.ndarray, told: bool, t_end: float = 2.0) -> list:
+    """Events of a flight from ``x0`` braking at twice the weight of 30 t until ``t_end``,
+    the plant told at once that the final time has come (``told``)."""
+    brake = np.array([0.0, 0.0, 2.0 * 30000.0 * 9.81, 0.0, 0.0, 0.0])
+    plant.reset(x0, 0.0)
+    if told:
+        plant.final_time()
+    events = []
+    while plant.t < t_end:
+        plant.step(brake, 0.02)
+        events += plant.pop_events()
+    return events
+
+
 def test_final_cutoff_cuts_the_engine_near_the_ground_after_t_f():
     """A vehicle braking at twice its weight with its feet 0.3 m up climbs away; told that the
     final time has come, the plant cuts the engine (within plant.final_cutoff_height = 0.4 m),
@@ -351,17 +365,9 @@ def test_final_cutoff_cuts_the_engine_near_the_ground_after_t_f():
     sp = s.section("plant")
     z0 = 0.3 + sp.touchdown_height
     x0 = np.concatenate([[30000.0, 0.0, 0.0, z0, 0.0, 0.0, -1.0], np.zeros(6)])
-    brake = np.array([0.0, 0.0, 2.0 * 30000.0 * 9.81, 0.0, 0.0, 0.0])
     for told in (False, True):
         plant = MujocoPlant(s)
-        plant.reset(x0, 0.0)
-        if told:
-            plant.final_time()
-        events = []
-        while plant.t < 2.0:
-            plant.step(brake, 0.02)
-            events += plant.pop_events()
-        ev = {e.event: e for e in events}
+        ev = {e.event: e for e in _brake_for(plant, x0, told)}
         if not told:  # the engine stays lit: the vehicle stops and climbs, no touchdown
             assert "touchdown" not in ev and "engine_cut" not in ev and plant.state()[3] > z0 + 1
             continue
@@ -391,15 +397,7 @@ def test_final_apex_cutoff_cuts_the_engine_when_the_descent_stops():
     sp = s.section("plant")
     x0 = np.concatenate([[30000.0, 0.0, 0.0, sp.touchdown_height + 1.0, 0.0, 0.0, -1.0],
                          np.zeros(6)])
-    brake = np.array([0.0, 0.0, 2.0 * 30000.0 * 9.81, 0.0, 0.0, 0.0])
-    plant = MujocoPlant(s)
-    plant.reset(x0, 0.0)
-    plant.final_time()
-    events = []
-    while plant.t < 2.0:
-        plant.step(brake, 0.02)
-        events += plant.pop_events()
-    ev = {e.event: e for e in events}
+    ev = {e.event: e for e in _brake_for(MujocoPlant(s), x0, True)}
     assert ev["engine_cut"].data["reason"] == "final apex"
     assert ev["engine_cut"].t == pytest.approx(1.0 / 9.81, abs=0.03)  # v = 0 after v0 / g
     h_apex = 1.0 - 1.0 / (2 * 9.81)

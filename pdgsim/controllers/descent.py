@@ -22,7 +22,7 @@ from guidance.control.terminal_descent import DescentLaw, descent_law
 from guidance.params import model_params
 from pdgsim.config.scenario import Scenario
 from pdgsim.controllers.base import Controller, ControlUpdate
-from pdgsim.controllers.limiter import CommandLimiter
+from pdgsim.controllers.limiter import CommandLimiter, limiter_status
 from pdgsim.files.planfile import Plan
 
 
@@ -69,8 +69,8 @@ class TerminalDescent:
             events = (("descent", {"height_m": float(x[3]), "vertical_velocity_mps": float(x[6])}),)
         u_law, x_ref, u_ref = self.law.control(t, x)
         u, saturated, limited = self._limiter.apply(u_law, self._period)
-        status = "saturated" if saturated else "rate_limited" if limited else "ok"
-        return ControlUpdate(u=u, x_ref=x_ref, u_ref=u_ref, status=status,
+        return ControlUpdate(u=u, x_ref=x_ref, u_ref=u_ref,
+                             status=limiter_status(saturated, limited),
                              solve_time_s=time.perf_counter() - start,
                              info={"phase": "descent", "saturated": saturated,
                                    "rate_limited": limited, "u_law": u_law.tolist()},

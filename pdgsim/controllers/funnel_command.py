@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from guidance.control.funnel_feedback import FunnelLaw
-from pdgsim.controllers.limiter import CommandLimiter
+from pdgsim.controllers.limiter import CommandLimiter, limiter_status
 from pdgsim.controllers.open_loop import foh_hold_mean
 
 
@@ -43,7 +43,7 @@ class FunnelCommand:
     @property
     def status(self) -> str:
         """``"saturated"``, ``"rate_limited"`` or ``"ok"`` (both stages: ``"saturated"``)."""
-        return "saturated" if self.saturated else "rate_limited" if self.limited else "ok"
+        return limiter_status(self.saturated, self.limited)
 
 
 def funnel_command(law: FunnelLaw, limiter: CommandLimiter, t: float, x: np.ndarray,

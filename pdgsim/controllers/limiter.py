@@ -35,6 +35,12 @@ def coming_hold(t: float, t_final: float, period: float) -> float:
     return period
 
 
+def limiter_status(saturated: bool, limited: bool) -> str:
+    """A feedback law's ``/pdg/solver`` status from the limiter's two stages: ``"saturated"``,
+    ``"rate_limited"`` or ``"ok"`` (both stages: ``"saturated"``)."""
+    return "saturated" if saturated else "rate_limited" if limited else "ok"
+
+
 class CommandLimiter:
     """Saturation and (optionally) the (3.17) rate limits of one controller's commands.
 
@@ -90,4 +96,4 @@ class CommandLimiter:
         return events
 
 
-__all__ = ["RATE_TOL", "CommandLimiter", "coming_hold"]
+__all__ = ["RATE_TOL", "CommandLimiter", "coming_hold", "limiter_status"]
